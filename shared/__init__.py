@@ -1,0 +1,1 @@
+"""mimic's common package: messages, codec, key expressions, bus helpers, settings."""
