@@ -1,0 +1,65 @@
+"""Recording readers: every supported file format to one SkeletonSequence in the Kinect camera frame.
+
+``read_recording(path, body=None)`` picks the reader by extension (READERS); a DeepMimic clip
+installed with pybullet can also be named as ``deepmimic:walk`` (or a bare clip name that is not a
+file). Other readers take format-specific options: call them directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from services.capture_replay.readers.bvh import read_bvh
+from services.capture_replay.readers.c3d import read_c3d
+from services.capture_replay.readers.deepmimic import available_clips, deepmimic_clip, read_deepmimic
+from services.capture_replay.readers.ntu import read_ntu_skeleton, write_ntu_skeleton
+from services.capture_replay.readers.placement import Placement
+from services.capture_replay.readers.resample import resample
+from shared.errors import RecordingError
+from shared.skeleton import SkeletonSequence
+
+#: File extension (lower case, with dot) -> reader(path) for the single-subject formats.
+READERS: dict[str, Callable[[Path], SkeletonSequence]] = {
+    ".bvh": read_bvh,
+    ".c3d": read_c3d,
+    ".txt": read_deepmimic,
+    ".json": read_deepmimic,
+}
+#: Readers that take ``body=`` (files holding several bodies).
+MULTI_BODY_READERS: dict[str, Callable[..., SkeletonSequence]] = {".skeleton": read_ntu_skeleton}
+
+
+def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequence:
+    """Read any supported recording.
+
+    Args:
+        path: a ``.skeleton`` (NTU RGB+D), ``.bvh``, ``.c3d`` or DeepMimic clip (``.txt``/``.json``)
+            file, or ``deepmimic:<clip>`` / a bare installed clip name ('walk').
+        body: NTU files only: the bodyID to read (default: the selection rule of readers.ntu).
+
+    Raises:
+        RecordingError: unknown format (lists the supported ones), missing file, malformed content,
+            or ``body`` given for a single-subject format.
+    """
+    text = str(path)
+    if text.startswith("deepmimic:") or (not Path(text).exists() and Path(text).suffix == "" and text in available_clips()):
+        return read_deepmimic(deepmimic_clip(text.removeprefix("deepmimic:")))
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in READERS and suffix not in MULTI_BODY_READERS:
+        known = sorted(READERS) + sorted(MULTI_BODY_READERS)
+        raise RecordingError(path, "file", f"unknown recording format {suffix or '(no extension)'!r}; supported: {known} or deepmimic:<clip> with clips {available_clips()}")
+    if not path.is_file():
+        raise RecordingError(path, "file", "no such file")
+    if suffix in MULTI_BODY_READERS:
+        return MULTI_BODY_READERS[suffix](path, body=body)
+    if body is not None:
+        raise RecordingError(path, "file", f"{suffix} files hold one subject; body= applies to {sorted(MULTI_BODY_READERS)} files")
+    return READERS[suffix](path)
+
+
+__all__ = [
+    "READERS", "MULTI_BODY_READERS", "Placement", "available_clips", "deepmimic_clip", "read_bvh", "read_c3d",
+    "read_deepmimic", "read_ntu_skeleton", "read_recording", "resample", "write_ntu_skeleton",
+]

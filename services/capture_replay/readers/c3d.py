@@ -1,0 +1,146 @@
+"""C3D marker recordings (VICON Plug-in Gait full body, read with ezc3d) as Kinect v2 skeletons.
+
+Joint centres from Plug-in Gait markers (labels compared case-insensitively, any 'Subject:' prefix
+dropped; * = L or R):
+
+    Head           mean of LFHD RFHD LBHD RBHD          SpineShoulder  midpoint C7-CLAV
+    Neck           40 % of the way SpineShoulder -> Head  SpineMid     midpoint T10-STRN
+    Hip*           Bell et al. 1989 (Human Movement Science 8:3-16) from the ASIS: 30 % of the
+                   inter-ASIS distance distal, 14 % medial, 22 % posterior, in the pelvis frame
+                   (lateral LASI-RASI, anterior from mid-PSIS, or SACR, to mid-ASIS)
+    SpineBase      midpoint of the two hip centres    Shoulder*  *SHO      Elbow*  *ELB
+    Wrist*         midpoint *WRA-*WRB                 Hand*      midpoint Wrist-*FIN
+    HandTip*       Wrist + 2 (FIN - Wrist)            Thumb*     Hand + (*WRA - Wrist)
+    Knee*          *KNE        Ankle*  *ANK           Foot*      *TOE
+
+Units from POINT:UNITS (mm when absent). Samples the C3D marks invalid (ezc3d gives NaN) are gaps:
+the joints that need the marker are NOT_TRACKED in that frame and hold the nearest earlier valid
+position (the first valid one before it is seen), the way the Kinect SDK holds a lost joint;
+infinite values are rejected. Up is the axis from the pelvis to the head markers; the lab floor is
+its origin (VICON calibrates the origin on the floor); the subject is placed facing the sensor.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from services.capture_replay.readers.placement import Placement, dominant_axis, place_facing_sensor
+from shared.errors import RecordingError
+from shared.skeleton import JOINT_INDEX, N_JOINTS, SkeletonSequence, TrackingState
+
+UNIT_M = {"mm": 0.001, "cm": 0.01, "m": 1.0}
+MARKERS = ("LFHD", "RFHD", "LBHD", "RBHD", "C7", "CLAV", "T10", "STRN", "LASI", "RASI") + tuple(
+    s + m for s in "LR" for m in ("SHO", "ELB", "WRA", "WRB", "FIN", "KNE", "ANK", "TOE")
+)
+
+
+def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
+    """Marker trajectories (T, 3) [m] by upper-case label, and the frame rate [Hz]."""
+    import ezc3d  # C3D I/O only
+
+    try:
+        c3d = ezc3d.c3d(str(path))
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise RecordingError(path, "file", f"not a readable C3D file ({exc})") from None
+    point = c3d["parameters"]["POINT"]
+    labels = [str(lab).rsplit(":", 1)[-1].strip().upper() for lab in point["LABELS"]["value"]]
+    units = [str(u).strip().lower() for u in point.get("UNITS", {}).get("value", [])] or ["mm"]
+    if units[0] not in UNIT_M:
+        raise RecordingError(path, "POINT:UNITS", f"unit {units[0]!r} unknown; expected one of {sorted(UNIT_M)}")
+    rate = float(c3d["header"]["points"]["frame_rate"])
+    if not rate > 0:
+        raise RecordingError(path, "header", f"point frame rate must be > 0 Hz, got {rate}")
+    data = np.asarray(c3d["data"]["points"][:3], dtype=np.float64) * UNIT_M[units[0]]  # (3, N, T)
+    if data.shape[2] == 0:
+        raise RecordingError(path, "all frames", "the file holds no frame")
+    inf = np.isinf(data)
+    if inf.any():
+        _, n, f = np.argwhere(inf)[0]
+        raise RecordingError(path, f"frame {f}", f"marker {labels[n]} has an infinite coordinate")
+    return {lab: data[:, i].T for i, lab in enumerate(labels)}, rate
+
+
+def _bell_hips(m: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    lasi, rasi = m["LASI"], m["RASI"]
+    psis = m["SACR"] if "SACR" in m and not ("LPSI" in m and "RPSI" in m) else 0.5 * (m["LPSI"] + m["RPSI"])
+    width = np.linalg.norm(lasi - rasi, axis=1, keepdims=True)
+    lateral = (lasi - rasi) / width
+    anterior = 0.5 * (lasi + rasi) - psis
+    anterior -= np.sum(anterior * lateral, axis=1, keepdims=True) * lateral
+    anterior /= np.linalg.norm(anterior, axis=1, keepdims=True)
+    up = np.cross(anterior, lateral)
+    left = lasi + width * (-0.30 * up - 0.14 * lateral - 0.22 * anterior)
+    right = rasi + width * (-0.30 * up + 0.14 * lateral - 0.22 * anterior)
+    return left, right
+
+
+def kinect_joints(m: dict[str, np.ndarray]) -> np.ndarray:
+    """(T, 25, 3) joint centres from Plug-in Gait markers (NaN where a needed marker is missing)."""
+    t = m["C7"].shape[0]
+    out = np.full((t, N_JOINTS, 3), np.nan)
+
+    def put(name: str, value: np.ndarray) -> None:
+        out[:, JOINT_INDEX[name]] = value
+
+    head = 0.25 * (m["LFHD"] + m["RFHD"] + m["LBHD"] + m["RBHD"])
+    spine_shoulder = 0.5 * (m["C7"] + m["CLAV"])
+    put("Head", head)
+    put("SpineShoulder", spine_shoulder)
+    put("Neck", spine_shoulder + 0.4 * (head - spine_shoulder))
+    put("SpineMid", 0.5 * (m["T10"] + m["STRN"]))
+    hip_l, hip_r = _bell_hips(m)
+    put("HipLeft", hip_l)
+    put("HipRight", hip_r)
+    put("SpineBase", 0.5 * (hip_l + hip_r))
+    for s, side in (("L", "Left"), ("R", "Right")):
+        wrist = 0.5 * (m[s + "WRA"] + m[s + "WRB"])
+        hand = 0.5 * (wrist + m[s + "FIN"])
+        for name, value in (
+            ("Shoulder", m[s + "SHO"]), ("Elbow", m[s + "ELB"]), ("Wrist", wrist), ("Hand", hand),
+            ("HandTip", wrist + 2.0 * (m[s + "FIN"] - wrist)), ("Thumb", hand + (m[s + "WRA"] - wrist)),
+            ("Knee", m[s + "KNE"]), ("Ankle", m[s + "ANK"]), ("Foot", m[s + "TOE"]),
+        ):
+            put(name + side, value)
+    return out
+
+
+def read_c3d(path: str | Path, *, placement: Placement = Placement()) -> SkeletonSequence:
+    """Read a Plug-in Gait full-body C3D file as a Kinect skeleton at the file's point rate.
+
+    Raises:
+        RecordingError: unreadable file, missing markers (listed), unknown units, infinite values,
+            or a joint whose markers are never all valid.
+    """
+    path = Path(path)
+    markers, rate = _load(path)
+    pelvis_back = ("LPSI", "RPSI") if {"LPSI", "RPSI"} <= markers.keys() else ("SACR",)
+    missing = [name for name in MARKERS + pelvis_back if name not in markers]
+    if missing:
+        raise RecordingError(path, "POINT:LABELS", f"Plug-in Gait markers missing: {missing} (LPSI+RPSI or SACR); the file has {sorted(markers)}")
+    joints = kinect_joints(markers)
+    gap = np.isnan(joints).any(axis=2)
+    tracking = np.where(gap, TrackingState.NOT_TRACKED, TrackingState.TRACKED).astype(np.int8)
+    for j in range(N_JOINTS):
+        valid = np.flatnonzero(~gap[:, j])
+        if valid.size == 0:
+            raise RecordingError(path, "all frames", f"joint {list(JOINT_INDEX)[j]} has no frame where all its markers are valid")
+        held = np.maximum.accumulate(np.where(gap[:, j], 0, np.arange(len(gap))))
+        held[: valid[0]] = valid[0]
+        joints[:, j] = joints[held, j]
+    up = dominant_axis(np.mean(joints[:, JOINT_INDEX["Head"]] - joints[:, JOINT_INDEX["SpineBase"]], axis=0))
+    placed = place_facing_sensor(joints, up, 0.0, placement, str(path))
+    t = len(joints)
+    seq = SkeletonSequence(
+        positions=placed,
+        tracking=tracking,
+        times=np.arange(t) / rate,
+        hand_left=np.zeros(t, dtype=np.int8),
+        hand_right=np.zeros(t, dtype=np.int8),
+        hand_left_confidence=np.zeros(t, dtype=np.int8),
+        hand_right_confidence=np.zeros(t, dtype=np.int8),
+        source=str(path),
+    )
+    seq.extras.update({"format": "c3d", "marker_set": "Plug-in Gait full body"})
+    return seq
