@@ -29,3 +29,7 @@ class SolverError(MimicError):
     def __init__(self, message: str, problem: object = None) -> None:
         self.problem = problem
         super().__init__(message)
+
+
+class RequestError(MimicError):
+    """A request to a service (a query body) is invalid."""

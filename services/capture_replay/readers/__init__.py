@@ -13,6 +13,7 @@ from pathlib import Path
 from services.capture_replay.readers.bvh import read_bvh
 from services.capture_replay.readers.c3d import read_c3d
 from services.capture_replay.readers.deepmimic import available_clips, deepmimic_clip, read_deepmimic
+from services.capture_replay.readers.mimic_log import read_mimic_log
 from services.capture_replay.readers.ntu import read_ntu_skeleton, write_ntu_skeleton
 from services.capture_replay.readers.placement import Placement
 from services.capture_replay.readers.resample import resample
@@ -27,14 +28,14 @@ READERS: dict[str, Callable[[Path], SkeletonSequence]] = {
     ".json": read_deepmimic,
 }
 #: Readers that take ``body=`` (files holding several bodies).
-MULTI_BODY_READERS: dict[str, Callable[..., SkeletonSequence]] = {".skeleton": read_ntu_skeleton}
+MULTI_BODY_READERS: dict[str, Callable[..., SkeletonSequence]] = {".skeleton": read_ntu_skeleton, ".mcap": read_mimic_log}
 
 
 def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequence:
     """Read any supported recording.
 
     Args:
-        path: a ``.skeleton`` (NTU RGB+D), ``.bvh``, ``.c3d`` or DeepMimic clip (``.txt``/``.json``)
+        path: a ``.skeleton`` (NTU RGB+D), ``.mcap`` (mimic's own log), ``.bvh``, ``.c3d`` or DeepMimic clip (``.txt``/``.json``)
             file, or ``deepmimic:<clip>`` / a bare installed clip name ('walk').
         body: NTU files only: the bodyID to read (default: the selection rule of readers.ntu).
 

@@ -1,0 +1,72 @@
+"""capture-replay's contract: settings, the replay request, and the topics it publishes."""
+
+from __future__ import annotations
+
+import uuid
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.capture_replay.noise import NoiseSettings
+from services.capture_replay.timing import ReplayTiming
+from shared.contract import Contract, Port
+from shared.settings import ServiceSettings
+
+
+class ReplayOptions(BaseModel):
+    """One replay: which recording, how fast, which window, with what noise (the `replay` request body)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    path: str = Field(description="recording file (.skeleton, .bvh, .c3d, .mcap, DeepMimic .txt) or deepmimic:<clip>")
+    timing: ReplayTiming = ReplayTiming()
+    noise: NoiseSettings | None = Field(None, description="Kinect noise model; None replays the file as recorded")
+    seed: int = Field(0, description="noise seed")
+    body: int | None = Field(None, description="NTU files: the bodyID to replay (default: the most tracked body)")
+    replay_id: str = Field(default_factory=lambda: uuid.uuid4().hex[:12])
+
+
+class Settings(ServiceSettings):
+    """capture-replay settings (CLI flags or MIMIC_* env)."""
+
+    file: str | None = Field(None, description="replay this recording at start")
+    speed: float = Field(1.0, gt=0, le=100, description="speed factor")
+    loop: bool = Field(False, description="loop the recording")
+    start_s: float = Field(0.0, ge=0, description="start offset [s]")
+    stop_s: float | None = Field(None, gt=0, description="stop offset [s]")
+    noise: bool = Field(False, description="apply the Kinect noise model")
+    jitter_m: float = Field(0.006, ge=0, le=0.1, description="noise: per-joint jitter std [m]")
+    leap_rate: float = Field(0.005, ge=0, le=1, description="noise: leaping errors per frame")
+    dropout_rate: float = Field(0.001, ge=0, le=1, description="noise: drop-out starts per joint and frame")
+    seed: int = Field(0, description="noise seed")
+    body: int | None = Field(None, description="NTU: bodyID to replay")
+    exit_when_done: bool = Field(False, description="exit after the --file replay ends")
+
+    def startup_replay(self) -> ReplayOptions | None:
+        if self.file is None:
+            return None
+        noise = NoiseSettings(jitter_m=self.jitter_m, leap_rate=self.leap_rate, dropout_rate=self.dropout_rate) if self.noise else None
+        return ReplayOptions(
+            path=self.file,
+            timing=ReplayTiming(speed=self.speed, loop=self.loop, start_s=self.start_s, stop_s=self.stop_s),
+            noise=noise,
+            seed=self.seed,
+            body=self.body,
+        )
+
+
+CONTRACT = Contract(
+    name="capture-replay",
+    host="control",
+    module="services.capture_replay",
+    summary="replays skeleton recordings onto the bus at their recorded rate",
+    settings=Settings,
+    produces=(
+        Port("capture/skeleton", rate_hz=30.0, doc="one frame per recorded frame, at the recorded rate x speed"),
+        Port("capture/contacts", rate_hz=30.0, doc="foot contacts, when the recording has them"),
+        Port("capture/status", rate_hz=1.0, latest=False, doc="replay started / progress every second / finished"),
+    ),
+    requests={
+        "replay": "start a replay; body: ReplayOptions JSON; replies the replay id and frame count",
+        "stop": "stop the current replay",
+    },
+)

@@ -1,0 +1,302 @@
+"""zenoh plumbing every service shares: the session config, typed publishers and subscribers, a node.
+
+A :class:`Node` is one service on the bus. It declares the liveliness token
+``<root>/service/<name>/<instance>``, answers ``<root>/service/<name>/health`` and ``.../schema``
+(JSON), and any request verbs of its contract; it decodes every input with the codec, counts what
+it accepted and rejected (with the reasons), and delivers control inputs latest-value-first: a
+consumer that falls behind sees the newest sample and the older ones are dropped, never queued.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import signal
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from typing import Any, Generic, TypeVar
+
+import zenoh
+
+from shared import codec
+from shared.contract import Contract, Port
+from shared.errors import DecodeError, MimicError
+from shared.keys import Keys
+from shared.messages import Health, Message
+from shared.settings import ServiceSettings
+
+log = logging.getLogger("mimic.bus")
+M = TypeVar("M", bound=Message)
+_REJECTIONS_KEPT = 10
+_STOP = object()
+
+
+def zenoh_config(router: str, mode: str = "client") -> zenoh.Config:
+    """Client (or peer) config connecting to one router endpoint, multicast scouting off."""
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    config.insert_json5("connect/endpoints", json.dumps([router]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def open_session(settings: ServiceSettings) -> zenoh.Session:
+    """A zenoh session per the settings; usable as a context manager (closes on exit)."""
+    return zenoh.open(zenoh_config(settings.router, settings.mode))
+
+
+def json_reply(query: zenoh.Query, body: Any) -> None:
+    query.reply(query.key_expr, json.dumps(body, default=str).encode(), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
+def query_body(query: zenoh.Query) -> dict[str, Any]:
+    """A request's JSON body (empty map when there is none).
+
+    Raises:
+        DecodeError: the body is not a JSON object.
+    """
+    if query.payload is None:
+        return {}
+    raw = query.payload.to_bytes()
+    if not raw.strip():
+        return {}
+    try:
+        body = json.loads(raw)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DecodeError(f"request body is not JSON: {exc}") from None
+    if not isinstance(body, dict):
+        raise DecodeError(f"request body must be a JSON object, got {type(body).__name__}")
+    return body
+
+
+class Publisher(Generic[M]):
+    """Publishes one message type on one key, stamping each header (sequence, stamps, source)."""
+
+    def __init__(self, node: "Node", port: Port) -> None:
+        self._node = node
+        self.key = node.keys.topic(port.topic)
+        self.model: type[Message] = port.model
+        self._pub = node.session.declare_publisher(
+            self.key,
+            encoding=zenoh.Encoding(codec.encoding_of(self.model)),
+            congestion_control=zenoh.CongestionControl.DROP,
+        )
+        self._seq = 0
+        self._lock = threading.Lock()
+
+    def send(self, *, origin_stamp_s: float | None = None, **fields: Any) -> Message:
+        """Build, validate, encode and put one message; returns it."""
+        with self._lock:
+            seq = self._seq
+            self._seq += 1
+        message = self.model.build(seq=seq, source=self._node.source, origin_stamp_s=origin_stamp_s, **fields)
+        self._pub.put(codec.encode(message))
+        self._node.count_out(self.key)
+        return message
+
+    def close(self) -> None:
+        self._pub.undeclare()
+
+
+class _Delivery:
+    """Runs a consumer callback on its own thread; latest-value (one slot) or FIFO."""
+
+    def __init__(self, key: str, callback: Callable[[Message], None], latest: bool, on_error: Callable[[str], None]):
+        self.key = key
+        self._callback = callback
+        self._on_error = on_error
+        self._latest = latest
+        self._queue: queue.Queue = queue.Queue(maxsize=1 if latest else 10_000)
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, name=f"deliver-{key}", daemon=True)
+        self._thread.start()
+
+    def offer(self, message: Message) -> None:
+        while True:
+            try:
+                self._queue.put_nowait(message)
+                return
+            except queue.Full:
+                try:
+                    self._queue.get_nowait()  # drop the oldest: control inputs never queue
+                    self.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            try:
+                self._callback(item)
+            except MimicError as exc:
+                self._on_error(f"{type(exc).__name__}: {exc}")
+            except Exception as exc:  # a consumer bug must not kill the input thread; it is reported
+                log.exception("consumer failed")
+                self._on_error(f"{type(exc).__name__}: {exc}")
+
+    def stop(self) -> None:
+        while True:
+            try:
+                self._queue.put_nowait(_STOP)
+                break
+            except queue.Full:
+                try:
+                    self._queue.get_nowait()
+                except queue.Empty:
+                    pass
+        self._thread.join(timeout=2.0)
+
+
+class Node:
+    """One service instance on the bus (see module docstring)."""
+
+    def __init__(self, session: zenoh.Session, contract: Contract, settings: ServiceSettings) -> None:
+        self.session = session
+        self.contract = contract
+        self.settings = settings
+        self.keys = Keys(settings.root)
+        self.source = f"{contract.name}/{settings.instance}"
+        self.started = time.monotonic()
+        self.status = "starting"
+        self.detail: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._in: Counter[str] = Counter()
+        self._out: Counter[str] = Counter()
+        self._rejected: Counter[str] = Counter()
+        self._rejections: deque[str] = deque(maxlen=_REJECTIONS_KEPT)
+        self._last_error: str | None = None
+        self._stop = threading.Event()
+        self._closers: list[Callable[[], None]] = []
+        self._deliveries: list[_Delivery] = []
+        self._token = session.liveliness().declare_token(self.keys.service_token(contract.name, settings.instance))
+        self._declare_query(self.keys.service_health(contract.name), lambda q: json_reply(q, self.health().model_dump(mode="json")))
+        self._declare_query(self.keys.service_schema(contract.name), lambda q: json_reply(q, contract.schema()))
+
+    # -- counters -------------------------------------------------------------------------------
+    def count_in(self, key: str) -> None:
+        with self._lock:
+            self._in[key] += 1
+
+    def count_out(self, key: str) -> None:
+        with self._lock:
+            self._out[key] += 1
+
+    def reject(self, key: str, reason: str) -> None:
+        """Count a rejected input and keep its reason (the service goes on)."""
+        log.warning("rejected on %s: %s", key, reason)
+        with self._lock:
+            self._rejected[key] += 1
+            self._rejections.append(f"{key}: {reason}")
+
+    def error(self, what: str) -> None:
+        """Record a fault of the service itself (reported as last_error, status degraded)."""
+        log.error("%s", what)
+        with self._lock:
+            self._last_error = what
+            self.status = "degraded"
+
+    def health(self) -> Health:
+        with self._lock:
+            return Health(
+                service=self.contract.name,
+                instance=self.settings.instance,
+                status=self.status,  # type: ignore[arg-type]
+                uptime_s=time.monotonic() - self.started,
+                messages_in=dict(self._in),
+                messages_out=dict(self._out),
+                rejected=dict(self._rejected),
+                last_rejections=tuple(self._rejections),
+                last_error=self._last_error,
+                detail={**self.detail, "dropped_stale": {d.key: d.dropped for d in self._deliveries}},
+            )
+
+    # -- ports ----------------------------------------------------------------------------------
+    def publisher(self, topic: str) -> Publisher:
+        port = self.contract.port(topic)
+        pub = Publisher(self, port)
+        self._closers.append(pub.close)
+        return pub
+
+    def subscribe(self, topic: str, callback: Callable[[Message], None]) -> None:
+        """Decode ``topic`` with its model; deliver valid messages to ``callback`` on a worker thread."""
+        port = self.contract.port(topic)
+        key = self.keys.topic(topic)
+        delivery = _Delivery(key, callback, port.latest, self.error)
+        self._deliveries.append(delivery)
+        model = port.model
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                message = codec.decode(sample.payload.to_bytes(), model)
+            except DecodeError as exc:
+                self.reject(key, str(exc))
+                return
+            self.count_in(key)
+            delivery.offer(message)
+
+        sub = self.session.declare_subscriber(key, on_sample)
+        self._closers.append(sub.undeclare)
+        self._closers.append(delivery.stop)
+
+    def request(self, verb: str, handler: Callable[[dict[str, Any]], Any]) -> None:
+        """Answer ``<root>/service/<name>/<verb>`` queries: JSON body in, JSON reply out; errors replied."""
+        if verb not in self.contract.requests:
+            raise KeyError(f"{self.contract.name} declares no request {verb!r}; it declares: {list(self.contract.requests)}")
+        key = self.keys.service_request(self.contract.name, verb)
+
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                body = query_body(query)
+                json_reply(query, {"ok": True, "result": handler(body)})
+                self.count_in(key)
+            except MimicError as exc:
+                self.reject(key, str(exc))
+                json_reply(query, {"ok": False, "error": str(exc)})
+
+        self._declare_query(key, on_query)
+
+    def _declare_query(self, key: str, handler: Callable[[zenoh.Query], None]) -> None:
+        q = self.session.declare_queryable(key, handler)
+        self._closers.append(q.undeclare)
+
+    # -- life -----------------------------------------------------------------------------------
+    def ready(self) -> None:
+        self.status = "ok"
+        log.info("%s up on %s (root %r)", self.source, self.settings.router, self.settings.root)
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until stopped (signal or stop()); returns True if stopped."""
+        return self._stop.wait(timeout)
+
+    def handle_signals(self) -> None:
+        """SIGINT/SIGTERM stop the node cleanly (main thread only)."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self.stop())
+
+    def close(self) -> None:
+        self.status = "stopping"
+        self._stop.set()
+        for close in reversed(self._closers):
+            try:
+                close()
+            except zenoh.ZError as exc:  # already closed by the session going away
+                log.debug("close: %s", exc)
+        self._token.undeclare()
+
+    def __enter__(self) -> "Node":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,116 @@
+"""msgpack codec for bus messages: maps, never arrays; float arrays packed as raw float64; typed errors.
+
+A payload is the message's fields as a msgpack map. Any sequence of four or more floats is packed
+as msgpack extension type 1 holding little-endian IEEE-754 float64 values (9 bytes per float
+become 8, and packing is one memcpy instead of one call per float). Decoding checks the header's
+schema name and version against the model the caller expects and validates every field; any
+fault raises :class:`shared.errors.DecodeError` saying what was wrong.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, TypeVar
+
+import msgpack
+import numpy as np
+from pydantic import ValidationError
+
+from shared.errors import DecodeError
+from shared.messages import MESSAGES, Message
+
+FLOAT64_EXT = 1
+_MIN_PACKED = 4
+ENCODING_PREFIX = "application/msgpack"
+
+M = TypeVar("M", bound=Message)
+
+
+def encoding_of(model: type[Message]) -> str:
+    """The sample encoding string, ``application/msgpack;mimic.X/1``."""
+    return f"{ENCODING_PREFIX};{model.schema_id()}"
+
+
+def _pack_floats(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _pack_floats(v) for k, v in obj.items()}
+    if isinstance(obj, (tuple, list)):
+        if len(obj) >= _MIN_PACKED and all(type(v) is float for v in obj):
+            return msgpack.ExtType(FLOAT64_EXT, np.asarray(obj, dtype="<f8").tobytes())
+        return [_pack_floats(v) for v in obj]
+    return obj
+
+
+def _ext_hook(code: int, data: bytes) -> Any:
+    if code != FLOAT64_EXT:
+        raise DecodeError(f"unknown msgpack extension type {code}; mimic uses only type {FLOAT64_EXT} (float64 array)")
+    if len(data) % 8:
+        raise DecodeError(f"float64 array extension holds {len(data)} bytes, not a multiple of 8")
+    return np.frombuffer(data, dtype="<f8").tolist()
+
+
+def encode(message: Message) -> bytes:
+    """Serialise a message to a msgpack map."""
+    return msgpack.packb(_pack_floats(message.model_dump(mode="python")), use_bin_type=True)
+
+
+def unpack(payload: bytes) -> dict[str, Any]:
+    """Payload bytes to a plain map (float arrays as lists), without validation against a model."""
+    try:
+        obj = msgpack.unpackb(payload, raw=False, ext_hook=_ext_hook, strict_map_key=True)
+    except DecodeError:
+        raise
+    except Exception as exc:  # msgpack raises several unrelated types for garbage
+        raise DecodeError(f"not a msgpack payload ({type(exc).__name__}: {exc})") from None
+    if not isinstance(obj, dict):
+        raise DecodeError(f"payload is a msgpack {type(obj).__name__}, mimic messages are maps")
+    return obj
+
+
+def _validation_summary(model: type[Message], exc: ValidationError) -> str:
+    parts = []
+    for err in exc.errors()[:3]:
+        where = ".".join(str(p) for p in err["loc"]) or "(message)"
+        parts.append(f"{where}: {err['msg']}")
+    more = exc.error_count() - len(parts)
+    return f"invalid {model.SCHEMA}: " + "; ".join(parts) + (f" (+{more} more)" if more > 0 else "")
+
+
+def validate(obj: dict[str, Any], model: type[M]) -> M:
+    """Check a decoded map's header against ``model`` and validate its fields."""
+    header = obj.get("header")
+    if not isinstance(header, dict):
+        raise DecodeError(f"message has no header map; expected {model.schema_id()}")
+    name, version = header.get("schema_name"), header.get("version")
+    if name != model.SCHEMA:
+        raise DecodeError(f"wrong schema {name!r}; this input takes {model.SCHEMA!r}")
+    if version != model.VERSION:
+        raise DecodeError(f"{model.SCHEMA} version {version!r} is not supported; this input takes version {model.VERSION}")
+    try:
+        return model.model_validate(obj)
+    except ValidationError as exc:
+        raise DecodeError(_validation_summary(model, exc)) from None
+
+
+def decode(payload: bytes, model: type[M]) -> M:
+    """Decode and validate a payload as ``model``.
+
+    Raises:
+        DecodeError: garbage bytes, not a map, wrong schema or version, or invalid fields.
+    """
+    return validate(unpack(payload), model)
+
+
+def decode_any(payload: bytes) -> Message:
+    """Decode a payload as whatever registered message its header names."""
+    obj = unpack(payload)
+    header = obj.get("header")
+    name = header.get("schema_name") if isinstance(header, dict) else None
+    if name not in MESSAGES:
+        raise DecodeError(f"unknown schema {name!r}; known: {', '.join(sorted(MESSAGES))}")
+    return validate(obj, MESSAGES[name])
+
+
+def to_json(message: Message) -> str:
+    """One line of JSON for a message (what the zenoh CLI plugin prints)."""
+    return json.dumps(message.model_dump(mode="json"), separators=(",", ":"))

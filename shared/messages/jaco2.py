@@ -1,0 +1,81 @@
+"""Reaching messages: a goal for the Jaco2, its status, the policy's waypoints, the timed trajectory."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from shared.messages.base import FloatArray, Message, Vec3
+from shared.messages.robot import _check_names
+
+
+class ReachGoal(Message):
+    """Reach this point with the end effector."""
+
+    SCHEMA = "mimic.ReachGoal"
+    VERSION = 1
+
+    goal_id: str = Field(min_length=1, description="the caller's id, echoed in every reply")
+    position_base: Vec3 = Field(description="target in the Jaco2 base frame [m]")
+    tolerance_m: float = Field(default=0.01, gt=0, le=0.2, description="success radius [m]")
+
+
+class GoalStatus(Message):
+    """What happened to a goal: accepted/rejected by inference, planned, executed, finished."""
+
+    SCHEMA = "mimic.GoalStatus"
+    VERSION = 1
+
+    goal_id: str
+    state: Literal["rejected", "planned", "executing", "succeeded", "failed"]
+    reason: str = ""
+    error_m: float | None = Field(default=None, ge=0, description="end-effector distance to the goal [m]")
+    duration_s: float | None = Field(default=None, ge=0)
+    rules: dict[str, bool] = Field(default_factory=dict, description="human motion rules held")
+
+
+class JointWaypoints(Message):
+    """The policy's joint-angle sequence Φ for one goal (training host → control host)."""
+
+    SCHEMA = "mimic.JointWaypoints"
+    VERSION = 1
+
+    goal_id: str
+    names: tuple[str, ...]
+    waypoints: FloatArray = Field(description="N waypoints x len(names) joint angles [rad], row-major")
+    goal_base: Vec3
+    predicted_error_m: float = Field(ge=0, description="policy-model distance to the goal at the end [m]")
+    rules: dict[str, bool] = Field(default_factory=dict, description="human motion rules held along Φ")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "JointWaypoints":
+        _check_names("jaco2", self.names)
+        if not self.waypoints or len(self.waypoints) % len(self.names):
+            raise ValueError(f"waypoints must hold a positive multiple of {len(self.names)} values")
+        return self
+
+    def matrix(self) -> np.ndarray:
+        return np.asarray(self.waypoints, dtype=np.float64).reshape(-1, len(self.names))
+
+
+class JointTrajectory(Message):
+    """A time-parameterised joint trajectory, sampled."""
+
+    SCHEMA = "mimic.JointTrajectory"
+    VERSION = 1
+
+    goal_id: str
+    names: tuple[str, ...]
+    times_s: FloatArray = Field(description="sample times from the start [s]")
+    positions: FloatArray = Field(description="N x len(names) [rad], row-major")
+    velocities: FloatArray = Field(description="N x len(names) [rad/s], row-major")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "JointTrajectory":
+        _check_names("jaco2", self.names)
+        n = len(self.times_s) * len(self.names)
+        if len(self.positions) != n or len(self.velocities) != n:
+            raise ValueError(f"positions and velocities need {n} values ({len(self.times_s)} samples)")
+        return self

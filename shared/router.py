@@ -1,0 +1,76 @@
+"""The embedded zenoh router: ``python -m shared.router`` runs one in its own process (no zenohd needed).
+
+The eclipse-zenoh Python package is a full router when its session mode is ``router``; compose
+runs one per host and connects them (``--connect`` the other host's router).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import socket
+import threading
+import time
+
+import zenoh
+
+log = logging.getLogger("mimic.router")
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def router_config(listen: list[str], connect: list[str] = ()) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", '"router"')
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def tcp_address(endpoint: str) -> tuple[str, int]:
+    """``tcp/host:port`` -> (host, port)."""
+    proto, _, address = endpoint.partition("/")
+    host, _, port = address.rpartition(":")
+    if proto != "tcp" or not host or not port.isdigit():
+        raise ValueError(f"endpoint {endpoint!r} is not of the form tcp/<host>:<port>")
+    return host.strip("[]"), int(port)
+
+
+def wait_for_endpoint(endpoint: str, timeout_s: float = 10.0) -> None:
+    """Block until something accepts TCP connections at ``endpoint``.
+
+    Raises:
+        TimeoutError: nothing listens there within ``timeout_s``.
+    """
+    host, port = tcp_address(endpoint)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection((host, port), timeout=0.5):
+                return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no zenoh router at {endpoint} after {timeout_s:.0f} s") from None
+            time.sleep(0.05)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m shared.router", description=__doc__.splitlines()[0])
+    parser.add_argument("--listen", action="append", help=f"endpoint to listen on (default {DEFAULT_ENDPOINT})")
+    parser.add_argument("--connect", action="append", default=[], help="another router to connect to")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(levelname)s %(message)s")
+    listen = args.listen or [DEFAULT_ENDPOINT]
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with zenoh.open(router_config(listen, args.connect)):
+        log.info("zenoh router listening on %s%s", ", ".join(listen), f", connected to {args.connect}" if args.connect else "")
+        stop.wait()
+    log.info("router stopped")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,36 @@
+"""Service settings: one frozen pydantic-settings model per service, read from CLI flags and MIMIC_* env."""
+
+from __future__ import annotations
+
+import os
+import socket
+from typing import Literal, TypeVar
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+S = TypeVar("S", bound="ServiceSettings")
+
+
+def default_instance() -> str:
+    """``<hostname>-<pid>``: unique per process, readable in liveliness listings."""
+    return f"{socket.gethostname()}-{os.getpid()}".lower().replace(".", "-")
+
+
+class ServiceSettings(BaseSettings):
+    """What every service reads: where the bus is, which stack (root), which instance it is."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="MIMIC_", frozen=True, extra="forbid", cli_kebab_case=True, cli_implicit_flags=True
+    )
+
+    router: str = Field("tcp/127.0.0.1:7447", description="zenoh endpoint of this host's router")
+    mode: Literal["client", "peer"] = Field("client", description="zenoh session mode")
+    root: str = Field("mimic", description="key-expression root, so two stacks can share a network")
+    instance: str = Field(default_factory=default_instance, description="instance name in the liveliness token")
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+    @classmethod
+    def from_cli(cls: type[S], argv: list[str] | None = None) -> S:
+        """Settings from CLI flags (``--speed-factor 2``) over env (``MIMIC_SPEED_FACTOR``) over defaults."""
+        return cls(_cli_parse_args=argv if argv is not None else True, _cli_prog_name=cls.__module__)

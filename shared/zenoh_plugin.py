@@ -1,0 +1,47 @@
+"""The ``msgpack`` codec plugin for the zenoh command line (PyPI ``zenoh-cli``).
+
+Registered as entry points ``zenoh_cli.codecs.decoders``/``encoders`` named ``msgpack``:
+``zenoh subscribe -k 'mimic/**' --decoder msgpack`` prints each message as one JSON line, and
+``zenoh put -k mimic/jaco2/goal --encoder msgpack -v '{"goal_id": "g1", "position_base": [0.4, 0.1, 0.3]}'``
+publishes a valid message. The model is chosen by the key (any root); a JSON value without a
+header gets a fresh one (source ``zenoh-cli``). JSON payloads (health, schema) pass through.
+"""
+
+from __future__ import annotations
+
+import json
+
+from shared import codec
+from shared.errors import DecodeError
+from shared.keys import TOPICS
+from shared.messages import Message
+
+
+def _model_for_key(key: str) -> type[Message]:
+    parts = str(key).split("/")
+    for i in range(1, len(parts)):
+        model = TOPICS.get("/".join(parts[i:]))
+        if model is not None:
+            return model
+    raise DecodeError(f"key {key!r} is not a mimic topic; topics are <root>/" + ", <root>/".join(TOPICS))
+
+
+def decoder(key: str, value: bytes) -> str:
+    """Payload bytes -> one line of JSON."""
+    try:
+        return codec.to_json(codec.decode_any(value))
+    except DecodeError as exc:
+        try:
+            return json.dumps(json.loads(value))  # health/schema replies are JSON already
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise exc from None
+
+
+def encoder(key: str, value: str) -> bytes:
+    """JSON text -> a validated msgpack message for the model published on ``key``."""
+    model = _model_for_key(key)
+    fields = json.loads(value)
+    if not isinstance(fields, dict):
+        raise DecodeError(f"{model.SCHEMA} is a JSON object of fields, got {type(fields).__name__}")
+    header = fields.pop("header", None) or model.make_header(source="zenoh-cli").model_dump()
+    return codec.encode(codec.validate({"header": header, **fields}, model))

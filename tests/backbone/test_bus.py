@@ -1,0 +1,159 @@
+"""The bus node against a real router: liveliness, health/schema queryables, rejection, latest-value delivery."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import zenoh
+
+from conftest import query_json
+from shared import codec
+from shared.bus import Node, open_session
+from shared.contract import Contract, Port
+from shared.messages import FootContacts, LocomotionCommand
+from shared.settings import ServiceSettings
+
+CONTRACT = Contract(
+    name="probe",
+    host="control",
+    module="tests.backbone",
+    summary="a test service",
+    settings=ServiceSettings,
+    consumes=(Port("capture/contacts", rate_hz=30), Port("nao/walk", latest=False)),
+    produces=(Port("nao/mode", rate_hz=1),),
+    requests={"echo": "returns its body"},
+)
+
+
+def _node(router: str, root: str = "mimic") -> tuple[zenoh.Session, Node]:
+    settings = ServiceSettings(router=router, root=root, instance="i1")
+    session = open_session(settings)
+    return session, Node(session, CONTRACT, settings)
+
+
+def _put(session: zenoh.Session, key: str, payload: bytes) -> None:
+    session.put(key, payload)
+
+
+def test_node_is_listed_by_liveliness_and_answers_health_and_schema(router, session):
+    s, node = _node(router)
+    try:
+        node.ready()
+        time.sleep(0.2)
+        keys = [str(r.ok.key_expr) for r in session.liveliness().get("mimic/service/**", timeout=2) if r.ok]
+        assert "mimic/service/probe/i1" in keys
+        health = query_json(session, "mimic/service/probe/health")
+        assert health["status"] == "ok" and health["service"] == "probe" and health["uptime_s"] >= 0
+        schema = query_json(session, "mimic/service/probe/schema")
+        assert [p["topic"] for p in schema["consumes"]] == ["capture/contacts", "nao/walk"]
+        assert schema["produces"][0]["schema"] == "mimic.SupportMode/1"
+        assert "properties" in schema["produces"][0]["json_schema"]
+    finally:
+        node.close()
+        s.close()
+    time.sleep(0.3)
+    keys = [str(r.ok.key_expr) for r in session.liveliness().get("mimic/service/**", timeout=2) if r.ok]
+    assert "mimic/service/probe/i1" not in keys
+
+
+def test_garbage_is_rejected_counted_with_its_reason_and_the_node_goes_on(router, session):
+    s, node = _node(router)
+    got: list = []
+    try:
+        node.subscribe("nao/walk", got.append)
+        time.sleep(0.3)
+        _put(session, "mimic/nao/walk", b"\x00\xffnot msgpack")
+        _put(session, "mimic/nao/walk", codec.encode(FootContacts.build(frame_index=0, left=True, right=True)))
+        _put(session, "mimic/nao/walk", codec.encode(LocomotionCommand.build(frame_index=1, dx_m=0.1, dy_m=0.0, dtheta_rad=0.0)))
+        deadline = time.monotonic() + 5
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.02)
+        health = query_json(session, "mimic/service/probe/health")
+        assert health["rejected"] == {"mimic/nao/walk": 2}
+        assert health["messages_in"] == {"mimic/nao/walk": 1}
+        assert any("not a msgpack payload" in r for r in health["last_rejections"])
+        assert any("wrong schema 'mimic.FootContacts'" in r for r in health["last_rejections"])
+        assert [m.dx_m for m in got] == [0.1]
+    finally:
+        node.close()
+        s.close()
+
+
+def test_a_slow_consumer_of_a_control_input_sees_the_newest_sample_and_drops_the_rest(router, session):
+    s, node = _node(router)
+    seen: list[int] = []
+    release = threading.Event()
+
+    def slow(message):
+        seen.append(message.frame_index)
+        release.wait(5)
+
+    try:
+        node.subscribe("capture/contacts", slow)
+        time.sleep(0.3)
+        pub = session.declare_publisher("mimic/capture/contacts")
+        pub.put(codec.encode(FootContacts.build(frame_index=0, left=True, right=True)))
+        time.sleep(0.3)  # the consumer is now blocked on frame 0
+        for i in range(1, 50):
+            pub.put(codec.encode(FootContacts.build(frame_index=i, left=True, right=True)))
+        time.sleep(0.5)
+        release.set()
+        time.sleep(0.3)
+        assert seen == [0, 49]
+        health = query_json(session, "mimic/service/probe/health")
+        assert health["detail"]["dropped_stale"]["mimic/capture/contacts"] == 48
+    finally:
+        release.set()
+        node.close()
+        s.close()
+
+
+def test_requests_reply_json_and_bad_bodies_are_rejected(router, session):
+    s, node = _node(router)
+    try:
+        node.request("echo", lambda body: body)
+        time.sleep(0.2)
+        assert query_json(session, "mimic/service/probe/echo", {"a": 1}) == {"ok": True, "result": {"a": 1}}
+        reply = None
+        for r in session.get("mimic/service/probe/echo", payload=b"[1, 2", timeout=5):
+            reply = r.ok.payload.to_bytes()
+        assert b"not JSON" in reply
+        assert query_json(session, "mimic/service/probe/health")["rejected"] == {"mimic/service/probe/echo": 1}
+    finally:
+        node.close()
+        s.close()
+
+
+def test_two_stacks_on_one_router_do_not_hear_each_other(router, session):
+    s1, a = _node(router, root="laba")
+    s2, b = _node(router, root="labb")
+    got_a, got_b = [], []
+    try:
+        a.subscribe("nao/walk", got_a.append)
+        b.subscribe("nao/walk", got_b.append)
+        time.sleep(0.3)
+        _put(session, "laba/nao/walk", codec.encode(LocomotionCommand.build(frame_index=1, dx_m=0.1, dy_m=0.0, dtheta_rad=0.0)))
+        time.sleep(0.5)
+        assert len(got_a) == 1 and got_b == []
+    finally:
+        a.close(), b.close(), s1.close(), s2.close()
+
+
+def test_publisher_stamps_sequence_source_and_origin(router, session, collect):
+    s, node = _node(router)
+    try:
+        c = collect("mimic/nao/mode")
+        pub = node.publisher("nao/mode")
+        time.sleep(0.3)
+        for i in range(3):
+            pub.send(origin_stamp_s=100.0 + i, frame_index=i, mode="double", previous="double", changed=False)
+        samples = c.wait_for(3)
+        msgs = [codec.decode(p, pub.model) for _, p, _ in samples]
+        assert [m.header.seq for m in msgs] == [0, 1, 2]
+        assert [m.header.origin_stamp_s for m in msgs] == [100.0, 101.0, 102.0]
+        assert all(m.header.source == "probe/i1" for m in msgs)
+        assert samples[0][2] == "application/msgpack;mimic.SupportMode/1"
+    finally:
+        node.close()
+        s.close()
