@@ -1,0 +1,92 @@
+"""The support-mode switch and filter strategy (seed 2 §4) on scripted foot-height sequences."""
+
+from __future__ import annotations
+
+import pytest
+
+from services.motion_mapping.locomotion import LocomotionStep
+from services.motion_mapping.mode_switch import ModeSwitch, ModeSwitchSettings, SupportMode
+
+
+def run(heights, switch=None, **kw):
+    switch = switch or ModeSwitch()
+    return switch, [switch.update(h, **kw) for h in heights]
+
+
+def test_a_foot_held_above_h0_for_three_loops_switches_to_single_support_on_the_other():
+    """Left foot 6 cm up: double for loops 1-2, single-right support at loop 3, with a reason naming h0."""
+    _, out = run([0.0, 0.06, 0.06, 0.06, 0.07])
+    assert [u.mode for u in out] == [SupportMode.DOUBLE] * 3 + [SupportMode.SINGLE_RIGHT] * 2
+    changes = [u.change for u in out if u.change]
+    assert len(changes) == 1 and changes[0].previous == SupportMode.DOUBLE
+    assert "left foot" in changes[0].reason and "h0 5.0 cm" in changes[0].reason
+
+
+def test_single_frame_leaping_errors_never_switch():
+    """Isolated 30 cm spikes and pairs of spikes (fewer than 3 in a row) keep double support."""
+    heights = [0.0, 0.3, 0.0, 0.0, -0.3, 0.0, 0.3, 0.3, 0.0, 0.01, 0.3, -0.3, 0.3, 0.0]
+    _, out = run(heights)
+    assert all(u.mode == SupportMode.DOUBLE for u in out)
+    assert all(u.change is None for u in out)
+
+
+def test_alternating_sides_above_h0_do_not_add_up():
+    """Left up, right up, left up (each >= h0) is not three loops of one lifted foot."""
+    _, out = run([0.06, -0.06, 0.06, -0.06])
+    assert all(u.mode == SupportMode.DOUBLE for u in out)
+
+
+def test_single_returns_to_double_after_three_loops_below_h0_and_not_on_a_single_dip():
+    """In single support one loop below h0 does not land the foot; three consecutive loops do."""
+    switch, _ = run([-0.08] * 3)
+    assert switch.mode == SupportMode.SINGLE_LEFT
+    _, out = run([-0.08, 0.0, 0.0, -0.08, 0.0, 0.01, 0.0], switch)
+    assert [u.mode for u in out][:6] == [SupportMode.SINGLE_LEFT] * 6
+    assert out[-1].mode == SupportMode.DOUBLE and "below h0" in out[-1].change.reason
+
+
+def test_legs_are_not_imitated_between_h0_prime_and_the_switch():
+    """Double support, height difference 3 cm (> h0' 2 cm, < h0): legs filtered; 1 cm: imitated."""
+    _, out = run([0.03, 0.01])
+    assert not out[0].legs_enabled and "h0'" in out[0].legs_reason
+    assert out[1].legs_enabled and out[1].legs_reason == ""
+
+
+def test_a_foot_moved_beyond_d0_prime_stops_leg_imitation_for_that_loop():
+    """A foot 4 cm from where the locomotion loop began (d0' 3 cm) stops the legs in that loop only."""
+    s = ModeSwitch()
+    assert not s.update(0.0, feet_moved_m=(0.04, 0.0)).legs_enabled
+    assert s.update(0.0, feet_moved_m=(0.01, 0.0)).legs_enabled
+
+
+def test_walking_starts_on_a_locomotion_step_and_ends_on_a_still_one():
+    """Double -> walking when both feet met d0 at a loop start; walking -> double at the next still loop."""
+    s = ModeSwitch()
+    walk = LocomotionStep(0.0, 0.3, 0.0, 0.3, 0.25, turn=False, move=True)
+    still = LocomotionStep(0.0, 0.0, 0.0, 0.0, 0.0, turn=False, move=False)
+    u = s.update(0.0, step=walk)
+    assert u.mode == SupportMode.WALKING and "both feet moved" in u.change.reason and not u.legs_enabled
+    assert s.update(0.0).mode == SupportMode.WALKING
+    u = s.update(0.0, step=still)
+    assert u.mode == SupportMode.DOUBLE and u.change.previous == SupportMode.WALKING
+
+
+def test_one_foot_reaching_out_does_not_walk():
+    """Only the left foot moved >= d0 (move=False), no turn: the robot stays in double support."""
+    s = ModeSwitch()
+    reach = LocomotionStep(0.0, 0.05, 0.0, 0.3, 0.0, turn=False, move=False)
+    assert s.update(0.0, step=reach).mode == SupportMode.DOUBLE
+
+
+def test_fsr_contacts_follow_seed1_table2_and_no_contact_keeps_the_mode():
+    """FSR (1,0) -> left support, (0,0) -> unchanged (N/A), (0,1) -> right, (1,1) -> both, at once."""
+    s = ModeSwitch()
+    seq = [(True, False), (False, False), (False, True), (True, True)]
+    modes = [s.update(0.0, contacts=c).mode for c in seq]
+    assert modes == [SupportMode.SINGLE_LEFT, SupportMode.SINGLE_LEFT, SupportMode.SINGLE_RIGHT, SupportMode.DOUBLE]
+
+
+def test_settings_refuse_h0_prime_not_below_h0():
+    """h0' must be smaller than h0."""
+    with pytest.raises(ValueError, match="h0_small_m < h0_m"):
+        ModeSwitchSettings(h0_m=0.05, h0_small_m=0.06)
