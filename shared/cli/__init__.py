@@ -1,0 +1,38 @@
+"""``mimic``: the user's command line (up, replay, record, status, …)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from shared.cli import record, replay, status, up
+from shared.router import DEFAULT_ENDPOINT
+
+COMMANDS = {"up": up, "replay": replay, "record": record, "status": status}
+
+
+def bus_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--router", default=DEFAULT_ENDPOINT, help=f"zenoh router endpoint (default {DEFAULT_ENDPOINT})")
+    parser.add_argument("--root", default="mimic", help="key-expression root of the stack (default mimic)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mimic", description="robots that move like people — the mimic stack")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, module in COMMANDS.items():
+        p = sub.add_parser(name, help=module.__doc__.splitlines()[0], description=module.__doc__)
+        bus_options(p)
+        module.add_arguments(p)
+        p.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s mimic %(levelname)s %(message)s")
+    return int(args.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

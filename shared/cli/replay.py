@@ -1,0 +1,76 @@
+"""Replay a recording through the running stack (NTU .skeleton, BVH, C3D, MCAP log, or deepmimic:<clip>)."""
+
+from __future__ import annotations
+
+import argparse
+import queue
+from pathlib import Path
+
+from shared import codec
+from shared.cli.busclient import open_client, request
+from shared.errors import DecodeError, MimicError
+from shared.keys import Keys
+from shared.messages import ReplayStatus
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="recording file, or deepmimic:<clip> (walk, kick, punch, dance_a, …)")
+    p.add_argument("--speed", type=float, default=1.0, help="speed factor (default 1)")
+    p.add_argument("--loop", action="store_true", help="loop until stopped")
+    p.add_argument("--start", type=float, default=0.0, help="start offset [s]")
+    p.add_argument("--stop", type=float, default=None, help="stop offset [s]")
+    p.add_argument("--noise", action="store_true", help="apply the Kinect noise model")
+    p.add_argument("--jitter-m", type=float, default=0.006, help="noise: per-joint jitter std [m] (default 0.006)")
+    p.add_argument("--leap-rate", type=float, default=0.005, help="noise: leaping errors per frame (default 0.005)")
+    p.add_argument("--dropout-rate", type=float, default=0.001, help="noise: drop-outs per joint and frame (default 0.001)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--body", type=int, default=None, help="NTU files: the bodyID to replay")
+    p.add_argument("--no-wait", action="store_true", help="return once the replay has started")
+
+
+def options(args: argparse.Namespace) -> dict:
+    path = args.file
+    if Path(path).exists():
+        path = str(Path(path).resolve())
+    body: dict = {"path": path, "timing": {"speed": args.speed, "loop": args.loop, "start_s": args.start, "stop_s": args.stop}, "seed": args.seed, "body": args.body}
+    if args.noise:
+        body["noise"] = {"jitter_m": args.jitter_m, "leap_rate": args.leap_rate, "dropout_rate": args.dropout_rate}
+    return body
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = Keys(args.root)
+    statuses: queue.Queue[ReplayStatus] = queue.Queue()
+
+    def on_status(sample) -> None:
+        try:
+            statuses.put(codec.decode(sample.payload.to_bytes(), ReplayStatus))
+        except DecodeError:
+            pass  # a foreign publisher on the status key; not ours to judge
+
+    with open_client(args.router) as session:
+        sub = session.declare_subscriber(keys.topic("capture/status"), on_status)
+        try:
+            result = request(session, keys, "capture-replay", "replay", options(args))
+        except MimicError as exc:
+            print(f"mimic replay: {exc}")
+            return 2
+        print(f"replaying {args.file}: {result['frames']} frames, {result['duration_s']:.2f} s at {result['rate_hz']:.1f} Hz (replay {result['replay_id']})")
+        if args.no_wait:
+            return 0
+        try:
+            while True:
+                status = statuses.get()
+                if status.replay_id != result["replay_id"]:
+                    continue
+                if status.state == "playing":
+                    print(f"  {status.frames_sent} frames sent")
+                elif status.state in ("finished", "stopped", "failed"):
+                    print(f"replay {status.state}: {status.frames_sent} frames sent; {status.detail}")
+                    return 0 if status.state == "finished" else 1
+        except KeyboardInterrupt:
+            request(session, keys, "capture-replay", "stop", {})
+            print("replay stopped")
+            return 130
+        finally:
+            sub.undeclare()

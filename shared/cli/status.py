@@ -1,0 +1,36 @@
+"""List the running services (liveliness) and print each one's health."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from shared.cli.busclient import open_client
+from shared.keys import Keys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the health reports as JSON lines")
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = Keys(args.root)
+    with open_client(args.router) as session:
+        tokens = sorted(str(r.ok.key_expr) for r in session.liveliness().get(f"{keys.root}/service/**", timeout=3) if r.ok)
+        if not tokens:
+            print(f"no mimic service is running under {keys.root!r} at {args.router}")
+            return 1
+        reports = [json.loads(r.ok.payload.to_bytes()) for r in session.get(f"{keys.root}/service/*/health", timeout=3) if r.ok]
+    if args.json:
+        for report in reports:
+            print(json.dumps(report))
+        return 0
+    print(f"{'service':<22}{'instance':<28}{'status':<10}{'up [s]':>8}{'in':>9}{'out':>9}{'rejected':>10}")
+    for report in sorted(reports, key=lambda r: r["service"]):
+        print(
+            f"{report['service']:<22}{report['instance']:<28}{report['status']:<10}{report['uptime_s']:>8.0f}"
+            f"{sum(report['messages_in'].values()):>9}{sum(report['messages_out'].values()):>9}{sum(report['rejected'].values()):>10}"
+        )
+        if report["last_error"]:
+            print(f"  last error: {report['last_error']}")
+    return 0

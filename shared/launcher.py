@@ -1,0 +1,113 @@
+"""Supervises the embedded router and the services as child processes: restart with backoff, clean stop."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+from shared.router import wait_for_endpoint
+from shared.stack import Launch
+
+log = logging.getLogger("mimic.up")
+BACKOFF_S = (1.0, 2.0, 4.0, 8.0, 16.0, 30.0)
+STABLE_AFTER_S = 30.0
+
+
+@dataclass
+class Child:
+    name: str
+    command: list[str]
+    proc: subprocess.Popen | None = None
+    started: float = 0.0
+    restarts: int = 0
+    next_start: float = 0.0
+    failures: int = field(default=0)
+
+
+class Supervisor:
+    """Starts children, restarts any that dies (1, 2, 4 … 30 s backoff, logged), stops them all on request."""
+
+    def __init__(self, endpoint: str, root: str = "mimic", python: str = sys.executable, env: dict | None = None) -> None:
+        self.endpoint = endpoint
+        self.root = root
+        self.python = python
+        self.env = {**os.environ, **(env or {}), "MIMIC_ROUTER": endpoint, "MIMIC_ROOT": root}
+        self.children: list[Child] = []
+        self._stop = threading.Event()
+
+    def add_router(self, connect: list[str] = ()) -> None:
+        cmd = [self.python, "-m", "shared.router", "--listen", self.endpoint]
+        for c in connect:
+            cmd += ["--connect", c]
+        self.children.append(Child("router", cmd))
+
+    def add(self, launch: Launch) -> None:
+        self.children.append(Child(launch.name, launch.command(self.python)))
+
+    def _spawn(self, child: Child) -> None:
+        child.proc = subprocess.Popen(child.command, env=self.env, start_new_session=True)
+        child.started = time.monotonic()
+        log.info("started %s (pid %d)", child.name, child.proc.pid)
+
+    def start(self) -> None:
+        for child in self.children:
+            self._spawn(child)
+            if child.name == "router":
+                wait_for_endpoint(self.endpoint, 15)
+
+    def poll(self) -> None:
+        """Restart children that died, after their backoff."""
+        now = time.monotonic()
+        for child in self.children:
+            if child.proc is None:
+                if now >= child.next_start:
+                    self._spawn(child)
+                continue
+            code = child.proc.poll()
+            if code is None:
+                if now - child.started > STABLE_AFTER_S:
+                    child.failures = 0
+                continue
+            delay = BACKOFF_S[min(child.failures, len(BACKOFF_S) - 1)]
+            child.failures += 1
+            child.restarts += 1
+            child.proc = None
+            child.next_start = now + delay
+            log.warning("%s exited with %s; restarting in %.0f s (restart %d)", child.name, code, delay, child.restarts)
+
+    def run(self) -> None:
+        """Start everything and supervise until SIGINT/SIGTERM."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self._stop.set())
+        self.start()
+        log.info("stack up on %s (root %r): %s", self.endpoint, self.root, ", ".join(c.name for c in self.children))
+        while not self._stop.wait(0.2):
+            self.poll()
+        self.stop()
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """SIGTERM the services, then the router; SIGKILL whatever is left after ``timeout_s``."""
+        self._stop.set()
+        services = [c for c in self.children if c.name != "router"]
+        routers = [c for c in self.children if c.name == "router"]
+        for group in (services, routers):
+            for child in group:
+                if child.proc is not None and child.proc.poll() is None:
+                    child.proc.terminate()
+            deadline = time.monotonic() + timeout_s
+            for child in group:
+                if child.proc is None:
+                    continue
+                try:
+                    child.proc.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    log.warning("%s did not stop; killing it", child.name)
+                    child.proc.kill()
+                    child.proc.wait(5)
+        log.info("stack stopped")
