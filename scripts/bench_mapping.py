@@ -22,6 +22,7 @@ import time
 import mujoco
 import numpy as np
 
+from shared.robots import nao
 from services.evaluation.nao_links import NaoSkeleton, nao_joint_limits, to_camera
 from services.evaluation.similarity import base_frames, similarity
 from services.motion_mapping.ga_lvvj import JOINTS, ga_lvvj, ga_lvvj_frame, limits_array
@@ -78,8 +79,7 @@ class MinkIK:
 
         self.mink, self.iters, self.tol, self.frame = mink, iters, tol_rad, frame
         self.steps: list[int] = []
-        path = _model_path()
-        spec = mujoco.MjSpec.from_file(path) if path else mujoco.MjSpec.from_string(_urdf_text())
+        spec = mujoco.MjSpec.from_file(str(nao.MODEL_DIR / "nao.xml"))
         for j in spec.joints:
             if j.type == mujoco.mjtJoint.mjJNT_FREE:
                 spec.delete(j)  # base fixed: the torso is the reference both mappers share
@@ -134,22 +134,6 @@ def _torso_frame(p: np.ndarray, low: str, high: str, pair: str) -> np.ndarray:
     x = np.cross(p[J[pair + "Left"]] - p[J[pair + "Right"]], z)
     x = x / np.linalg.norm(x)
     return np.stack([x, np.cross(z, x), z])
-
-
-def _model_path():
-    try:
-        from shared.robots import nao
-    except ImportError:
-        return None
-    return str(nao.MODEL_DIR / "nao.xml")
-
-
-def _urdf_text() -> str:
-    import re
-
-    from services.evaluation.nao_links import _qibullet_urdf
-
-    return re.sub(r"<visual>.*?</visual>|<collision>.*?</collision>", "", _qibullet_urdf().read_text(), flags=re.S)
 
 
 def ga_angles(positions: np.ndarray, lohi, head_lim) -> np.ndarray:

@@ -3,7 +3,7 @@
 Why hand-written: the similarity (seed 2 §6) compares *link vectors*, so the robot needs the same
 25 points a person has. They are read from MuJoCo's joint anchors and axes (``data.xanchor``,
 ``data.xaxis``) by NAOqi joint name only, so any NAO model with vendor joint names works
-(``shared.robots.nao`` when present, qibullet's URDF otherwise).
+(the project's ``shared.robots.nao`` by default).
 
 How the points sit on the robot (robot frames: X forward, Y left, Z up):
 
@@ -22,14 +22,13 @@ How the points sit on the robot (robot frames: X forward, Y left, Z up):
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from shared.errors import ModelError
+from shared.robots import nao
 from shared.skeleton import JOINT_INDEX, N_JOINTS
 
 _ANCHOR_JOINTS = (
@@ -41,39 +40,14 @@ _UPPER_ARM_M = 0.105  # NAO UpperArmLength, used only when the model's anchors c
 _HAND_M = 0.05775  # NAO HandOffsetX
 
 
-def _qibullet_urdf() -> Path:
-    import qibullet
-
-    return Path(qibullet.__file__).parent / "robot_data" / "nao.urdf"
-
-
 def load_nao_model() -> mujoco.MjModel:
-    """The project's NAO model (``shared.robots.nao.load_model``), else qibullet's URDF without meshes."""
-    try:
-        from shared.robots import nao  # noqa: PLC0415 - optional until the NAO model lands
-    except ImportError:
-        nao = None
-    if nao is not None and hasattr(nao, "load_model"):
-        return nao.load_model(scene=False)
-    text = _qibullet_urdf().read_text()
-    text = re.sub(r"<visual>.*?</visual>|<collision>.*?</collision>", "", text, flags=re.S)
-    return mujoco.MjModel.from_xml_string(text)
+    """The project's NAO model without the scene (``shared.robots.nao``)."""
+    return nao.load_model(scene=False)
 
 
 def nao_joint_limits(model: mujoco.MjModel | None = None) -> dict[str, tuple[float, float]]:
-    """Joint limits [rad] by NAOqi name: ``shared.robots.nao.joint_limits()``, else the model's ranges."""
-    try:
-        from shared.robots import nao  # noqa: PLC0415
-    except ImportError:
-        nao = None
-    if nao is not None and hasattr(nao, "joint_limits"):
-        return {k: (float(v[0]), float(v[1])) for k, v in nao.joint_limits().items()}
-    model = load_nao_model() if model is None else model
-    out = {}
-    for j in range(model.njnt):
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and model.jnt_limited[j]:
-            out[model.joint(j).name] = (float(model.jnt_range[j, 0]), float(model.jnt_range[j, 1]))
-    return out
+    """Joint limits [rad] by NAOqi name, from the project's NAO model."""
+    return {k: (float(v[0]), float(v[1])) for k, v in nao.joint_limits().items()}
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
