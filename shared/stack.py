@@ -26,6 +26,8 @@ class Launch:
 
 STACK: tuple[Launch, ...] = (
     Launch("capture-replay", "services.capture_replay", "control"),
+    Launch("motion-mapping", "services.motion_mapping", "control"),
+    Launch("evaluation", "services.evaluation", "control"),
 )
 
 

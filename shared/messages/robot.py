@@ -151,7 +151,7 @@ class SimilarityReport(Message):
     frame_index: int = Field(ge=0)
     against: Literal["state", "targets"] = Field(description="robot pose taken from the state or the targets")
     mode: SupportModeName = "double"
-    wbf: float = Field(ge=0, le=1, description="whole-body-focused similarity index")
-    llf: float = Field(ge=0, le=1, description="local-link-focused similarity index")
+    wbf: float = Field(ge=-1, le=1, description="whole-body-focused similarity index (mean cosine, seed 2 eq. 39)")
+    llf: float = Field(ge=-1, le=1, description="local-link-focused similarity index (mean cosine, seed 2 eq. 41)")
     wbf_links: dict[str, float] = Field(default_factory=dict)
     llf_links: dict[str, float] = Field(default_factory=dict)

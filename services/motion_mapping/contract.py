@@ -1,0 +1,38 @@
+"""motion-mapping's contract: settings and topics."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from shared.contract import Contract, Port
+from shared.settings import ServiceSettings
+
+
+class Settings(ServiceSettings):
+    """motion-mapping settings (CLI flags or MIMIC_* env)."""
+
+    method: Literal["ga_lvvj", "euler"] = Field("ga_lvvj", description="mapping method: seed 2's GA-LVVJ or seed 1's Euler mapping")
+    use_contacts: bool = Field(True, description="drive the support mode by FSR foot contacts when the recording has them")
+    contacts_max_age_s: float = Field(0.2, gt=0, description="foot contacts older than this are ignored [s]")
+    mode_period_s: float = Field(1.0, gt=0, description="republish the current mode at least this often [s]")
+    restart_gap_s: float = Field(1.0, gt=0, description="a capture gap this long (or a frame index going back) restarts the mapper [s]")
+
+
+CONTRACT = Contract(
+    name="motion-mapping",
+    host="control",
+    module="services.motion_mapping",
+    summary="maps Kinect skeleton frames onto NAO joint targets, support mode and locomotion commands",
+    settings=Settings,
+    consumes=(
+        Port("capture/skeleton", rate_hz=30.0, doc="skeleton frames; latest value"),
+        Port("capture/contacts", rate_hz=30.0, doc="FSR foot contacts, when the recording has them"),
+    ),
+    produces=(
+        Port("nao/targets", rate_hz=30.0, doc="one JointTargets per skeleton frame"),
+        Port("nao/mode", rate_hz=1.0, latest=False, doc="on every change (with its reason) and every mode_period_s"),
+        Port("nao/walk", latest=False, doc="one LocomotionCommand per locomotion loop that meets d0 or ω0"),
+    ),
+)
