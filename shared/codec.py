@@ -10,10 +10,10 @@ fault raises :class:`shared.errors.DecodeError` saying what was wrong.
 from __future__ import annotations
 
 import json
+import struct
 from typing import Any, TypeVar
 
 import msgpack
-import numpy as np
 from pydantic import ValidationError
 
 from shared.errors import DecodeError
@@ -33,11 +33,11 @@ def encoding_of(model: type[Message]) -> str:
 
 def _pack_floats(obj: Any) -> Any:
     if isinstance(obj, dict):
-        return {k: _pack_floats(v) for k, v in obj.items()}
+        return {k: _pack_floats(v) if isinstance(v, (dict, tuple, list)) else v for k, v in obj.items()}
     if isinstance(obj, (tuple, list)):
-        if len(obj) >= _MIN_PACKED and all(type(v) is float for v in obj):
-            return msgpack.ExtType(FLOAT64_EXT, np.asarray(obj, dtype="<f8").tobytes())
-        return [_pack_floats(v) for v in obj]
+        if len(obj) >= _MIN_PACKED and type(obj[0]) is float and all(type(v) is float for v in obj):
+            return msgpack.ExtType(FLOAT64_EXT, struct.pack(f"<{len(obj)}d", *obj))
+        return [_pack_floats(v) if isinstance(v, (dict, tuple, list)) else v for v in obj]
     return obj
 
 
@@ -46,7 +46,7 @@ def _ext_hook(code: int, data: bytes) -> Any:
         raise DecodeError(f"unknown msgpack extension type {code}; mimic uses only type {FLOAT64_EXT} (float64 array)")
     if len(data) % 8:
         raise DecodeError(f"float64 array extension holds {len(data)} bytes, not a multiple of 8")
-    return np.frombuffer(data, dtype="<f8").tolist()
+    return struct.unpack(f"<{len(data) // 8}d", data)
 
 
 def encode(message: Message) -> bytes:

@@ -1,0 +1,80 @@
+# mimic's two-host deployment: a control host and a training host, one zenoh router each,
+# the routers connected; every service connects (client mode) to its own host's router.
+#
+#   docker compose up                       both hosts on one Docker engine (two networks)
+#   docker compose --profile control up     on the control PC   (MIMIC_PEER_ROUTER=tcp/<training-pc>:7447)
+#   docker compose --profile training up    on the training PC  (MIMIC_PEER_ROUTER=tcp/<control-pc>:7447)
+#
+# Probe from any machine that reaches a router:
+#   zenoh --connect tcp/<host>:7447 liveliness get -k 'mimic/service/**'
+
+x-control: &control
+  image: mimic-control:0.1.0
+  build: {context: ., dockerfile: docker/control.Dockerfile}
+  profiles: [control]
+  networks: [control]
+  restart: unless-stopped
+  depends_on: {router-control: {condition: service_started}}
+  environment: &control-env
+    MIMIC_ROUTER: tcp/router-control:7447
+    MIMIC_ROOT: ${MIMIC_ROOT:-mimic}
+
+x-training: &training
+  image: mimic-training:0.1.0
+  build: {context: ., dockerfile: docker/training.Dockerfile}
+  profiles: [training]
+  networks: [training]
+  restart: unless-stopped
+  depends_on: {router-training: {condition: service_started}}
+  environment: &training-env
+    MIMIC_ROUTER: tcp/router-training:7447
+    MIMIC_ROOT: ${MIMIC_ROOT:-mimic}
+
+x-health: &health
+  interval: 10s
+  timeout: 5s
+  retries: 3
+  start_period: 20s
+
+services:
+  router-control:
+    image: mimic-control:0.1.0
+    build: {context: ., dockerfile: docker/control.Dockerfile}
+    profiles: [control]
+    command: ["python", "-m", "shared.router", "--listen", "tcp/0.0.0.0:7447", "--connect", "${MIMIC_PEER_ROUTER:-tcp/router-training:7447}"]
+    networks: [control, backbone]
+    ports: ["7447:7447"]
+    restart: unless-stopped
+
+  router-training:
+    image: mimic-training:0.1.0
+    build: {context: ., dockerfile: docker/training.Dockerfile}
+    profiles: [training]
+    command: ["python", "-m", "shared.router", "--listen", "tcp/0.0.0.0:7447"]
+    networks: [training, backbone]
+    ports: ["7448:7447"]
+    restart: unless-stopped
+
+  capture-replay:
+    <<: *control
+    command: ["python", "-m", "services.capture_replay"]
+    volumes: ["${MIMIC_RECORDINGS:-./recordings}:/recordings:ro"]
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "capture-replay"]}
+
+  motion-mapping:
+    <<: *control
+    command: ["python", "-m", "services.motion_mapping"]
+    environment:
+      <<: *control-env
+      MIMIC_METHOD: ${MIMIC_METHOD:-ga_lvvj}
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "motion-mapping"]}
+
+  evaluation:
+    <<: *control
+    command: ["python", "-m", "services.evaluation"]
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "evaluation"]}
+
+networks:
+  control: {}
+  training: {}
+  backbone: {}

@@ -1,0 +1,166 @@
+"""Benchmark one bus hop through the embedded router for a skeleton-frame-sized message.
+
+Publisher (this process) -> zenoh router (its own process) -> subscriber (its own process), at
+30, 100 and 500 Hz. Two paths, measured in the same run:
+
+* ``raw``   : bytes put by a zenoh publisher, stamp read in the subscriber's zenoh callback
+              (the transport alone: the baseline);
+* ``mimic`` : a SkeletonFrame built, validated and encoded by shared.bus.Publisher, decoded and
+              validated by a shared.bus.Node and handed to the consumer thread (what a service sees).
+
+Prints p50/p99/p99.9 latency and loss per path and rate, and the mimic/raw ratio of medians.
+Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
+"""
+
+from __future__ import annotations
+
+import argparse
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from shared.bus import Node, open_session, zenoh_config  # noqa: E402
+from shared.contract import Contract, Port  # noqa: E402
+from shared.messages import SkeletonFrame  # noqa: E402
+from shared.router import wait_for_endpoint  # noqa: E402
+from shared.settings import ServiceSettings  # noqa: E402
+
+KEY = "mimic/capture/skeleton"
+RAW_KEY = "bench/raw"
+STOP = b"STOP"
+CONTRACT = Contract(
+    name="bench", host="control", module="scripts.bench_bus", summary="bus benchmark", settings=ServiceSettings,
+    consumes=(Port("capture/skeleton", latest=False),), produces=(Port("capture/skeleton"),),
+)
+
+
+def _frame_fields(i: int) -> dict:
+    rng = np.random.default_rng(i)
+    return dict(body_id=1, frame_index=i, positions_camera=tuple((rng.normal(0, 0.3, 75) + 2.0).tolist()), tracking=("tracked",) * 25)
+
+
+def subscriber(endpoint: str, mode: str, out: str) -> None:
+    """Child process: record one latency [s] per message until STOP."""
+    latencies: list[float] = []
+    done = False
+    if mode == "raw":
+        def on_sample(sample: zenoh.Sample) -> None:
+            nonlocal done
+            now = time.time_ns()
+            payload = sample.payload.to_bytes()
+            if payload == STOP:
+                done = True
+                return
+            latencies.append((now - struct.unpack_from("<q", payload)[0]) * 1e-9)
+
+        session = zenoh.open(zenoh_config(endpoint))
+        sub = session.declare_subscriber(RAW_KEY, on_sample)
+        stop_sub = None
+    else:
+        settings = ServiceSettings(router=endpoint, instance="bench-sub")
+        session = open_session(settings)
+        node = Node(session, CONTRACT, settings)
+        node.subscribe("capture/skeleton", lambda m: latencies.append(time.time() - m.header.stamp_s))
+
+        def on_stop(sample: zenoh.Sample) -> None:
+            nonlocal done
+            done = True
+
+        stop_sub = session.declare_subscriber(RAW_KEY, on_stop)
+        sub = None
+    Path(out + ".ready").touch()
+    while not done:
+        time.sleep(0.01)
+    time.sleep(0.05)
+    np.save(out, np.array(latencies))
+    for s in (sub, stop_sub):
+        if s is not None:
+            s.undeclare()
+    session.close()
+
+
+def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path) -> tuple[np.ndarray, int]:
+    out = str(tmp / f"{mode}-{rate_hz:g}")
+    child = subprocess.Popen([sys.executable, __file__, "--role", "sub", "--endpoint", endpoint, "--mode", mode, "--out", out])
+    while not Path(out + ".ready").exists():
+        time.sleep(0.01)
+    time.sleep(0.5)
+    n = int(rate_hz * seconds)
+    fields = [_frame_fields(i) for i in range(min(n, 64))]
+    size = len(SkeletonFrame.build(**fields[0]).model_dump_json())
+    with zenoh.open(zenoh_config(endpoint)) as session:
+        raw_pub = session.declare_publisher(RAW_KEY)
+        if mode == "mimic":
+            settings = ServiceSettings(router=endpoint, instance="bench-pub")
+            node = Node(session, CONTRACT, settings)
+            pub = node.publisher("capture/skeleton")
+        padding = b"\x00" * size
+        period = 1.0 / rate_hz
+        t0 = time.perf_counter()
+        for i in range(n):
+            deadline = t0 + i * period
+            while (wait := deadline - time.perf_counter()) > 0:
+                time.sleep(wait if wait > 0.002 else 0)
+            if mode == "raw":
+                raw_pub.put(struct.pack("<q", time.time_ns()) + padding)
+            else:
+                pub.send(**fields[i % len(fields)])
+        time.sleep(0.3)
+        raw_pub.put(STOP)
+        child.wait(30)
+        if mode == "mimic":
+            node.close()
+    return np.load(out + ".npy"), n
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--rates", type=float, nargs="*", default=[30.0, 100.0, 500.0])
+    parser.add_argument("--role", choices=["main", "sub"], default="main", help=argparse.SUPPRESS)
+    parser.add_argument("--endpoint", help=argparse.SUPPRESS)
+    parser.add_argument("--mode", help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.role == "sub":
+        subscriber(args.endpoint, args.mode, args.out)
+        return 0
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint], cwd=ROOT, stderr=subprocess.DEVNULL)
+    try:
+        wait_for_endpoint(endpoint, 15)
+        payload = len(SkeletonFrame.build(**_frame_fields(0)).model_dump_json())
+        print(f"one hop through the router ({endpoint}), skeleton frame ≈ {payload} B as JSON; {args.seconds:g} s per rate")
+        print(f"{'path':<6}{'rate Hz':>8}{'sent':>7}{'lost %':>8}{'p50 ms':>9}{'p99 ms':>9}{'p99.9 ms':>10}{'max ms':>9}")
+        with tempfile.TemporaryDirectory() as tmp:
+            medians: dict[tuple[str, float], float] = {}
+            for rate in args.rates:
+                for mode in ("raw", "mimic"):
+                    lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp))
+                    ms = lat * 1e3
+                    p50, p99, p999 = np.percentile(ms, [50, 99, 99.9]) if len(ms) else (np.nan,) * 3
+                    medians[(mode, rate)] = p50
+                    print(f"{mode:<6}{rate:>8g}{sent:>7}{100 * (1 - len(lat) / sent):>8.2f}{p50:>9.3f}{p99:>9.3f}{p999:>10.3f}{ms.max():>9.3f}")
+            for rate in args.rates:
+                print(f"mimic/raw median ratio at {rate:g} Hz: {medians[('mimic', rate)] / medians[('raw', rate)]:.2f}x")
+    finally:
+        router.terminate()
+        router.wait(10)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""Container healthcheck: ``python -m shared.healthcheck <service>`` exits 0 when the service reports ok.
+
+Asks ``<root>/service/<service>/health`` through this host's router (MIMIC_ROUTER, MIMIC_ROOT).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import zenoh
+
+from shared.bus import zenoh_config
+from shared.keys import Keys
+from shared.settings import ServiceSettings
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m shared.healthcheck <service>", file=sys.stderr)
+        return 2
+    settings = ServiceSettings(instance="healthcheck")
+    with zenoh.open(zenoh_config(settings.router)) as session:
+        for reply in session.get(Keys(settings.root).service_health(args[0]), timeout=3):
+            if reply.ok:
+                health = json.loads(reply.ok.payload.to_bytes())
+                print(json.dumps(health))
+                return 0 if health.get("status") == "ok" else 1
+    print(f"{args[0]}: no health reply", file=sys.stderr)
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

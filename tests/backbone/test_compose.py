@@ -1,0 +1,97 @@
+"""compose.yaml and the Dockerfiles, checked statically (no Docker engine here)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from shared.stack import STACK
+
+ROOT = Path(__file__).resolve().parents[2]
+COMPOSE = yaml.safe_load((ROOT / "compose.yaml").read_text())
+SERVICES = {k: v for k, v in COMPOSE["services"].items() if not k.startswith("router-")}
+ROUTER_OF = {"control": "router-control", "training": "router-training"}
+
+
+def _compose_schema() -> dict:
+    spec = importlib.util.find_spec("compose")
+    if spec is None or spec.origin is None:
+        pytest.fail("the compose specification schema ships in docker-compose==1.29.2 (installed --no-deps by scripts/setup)")
+    return json.loads((Path(spec.origin).parent / "config" / "compose_spec.json").read_text())
+
+
+def test_compose_file_validates_against_the_compose_specification():
+    jsonschema.Draft201909Validator(_compose_schema()).validate(COMPOSE)
+
+
+def test_a_broken_compose_file_does_fail_the_schema():
+    broken = {**COMPOSE, "services": {"x": {"image": "a", "ports": "7447"}}}
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.Draft201909Validator(_compose_schema()).validate(broken)
+
+
+def test_compose_runs_exactly_the_stack_services_each_with_its_module():
+    assert set(SERVICES) == {s.name for s in STACK}
+    for launch in STACK:
+        command = SERVICES[launch.name]["command"]
+        assert command[:3] == ["python", "-m", launch.module], launch.name
+        assert command[3:] == list(launch.args), launch.name
+
+
+@pytest.mark.parametrize("launch", STACK, ids=lambda s: s.name)
+def test_each_service_runs_on_its_hosts_network_image_and_router(launch):
+    svc = SERVICES[launch.name]
+    assert svc["profiles"] == [launch.host]
+    assert svc["networks"] == [launch.host]
+    assert svc["build"]["dockerfile"] == f"docker/{launch.host}.Dockerfile"
+    assert svc["environment"]["MIMIC_ROUTER"] == f"tcp/{ROUTER_OF[launch.host]}:7447"
+    assert svc["depends_on"] == {ROUTER_OF[launch.host]: {"condition": "service_started"}}
+    assert svc["healthcheck"]["test"] == ["CMD", "python", "-m", "shared.healthcheck", launch.name]
+
+
+@pytest.mark.parametrize("launch", STACK, ids=lambda s: s.name)
+def test_every_environment_setting_is_one_the_service_reads(launch):
+    settings = importlib.import_module(launch.module + ".contract").Settings
+    fields = set(settings.model_fields)
+    for var in SERVICES[launch.name]["environment"]:
+        assert var.startswith("MIMIC_"), var
+        assert var[len("MIMIC_"):].lower() in fields, f"{launch.name} reads no setting {var}; its settings: {sorted(fields)}"
+
+
+def test_routers_are_connected_across_the_backbone():
+    control, training = COMPOSE["services"]["router-control"], COMPOSE["services"]["router-training"]
+    assert "backbone" in control["networks"] and "backbone" in training["networks"]
+    connect = control["command"][control["command"].index("--connect") + 1]
+    assert "router-training:7447" in connect
+
+
+@pytest.mark.parametrize("dockerfile", sorted((ROOT / "docker").glob("*.Dockerfile")), ids=lambda p: p.name)
+def test_every_dockerfile_copies_only_files_that_exist(dockerfile):
+    for line in dockerfile.read_text().splitlines():
+        if line.startswith("COPY "):
+            for src in line.split()[1:-1]:
+                assert (ROOT / src).exists(), f"{dockerfile.name}: COPY {src} does not exist"
+
+
+def test_the_control_image_installs_no_torch():
+    lines = [ln for ln in (ROOT / "docker" / "control.Dockerfile").read_text().splitlines() if not ln.startswith("#")]
+    installs = [ln for ln in lines if "pip install" in ln]
+    assert installs and all("[training]" not in ln and "torch" not in ln for ln in installs)
+    assert any("find_spec('torch') is not None" in ln for ln in lines), "the image build must fail if torch got in"
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert not [d for d in project["dependencies"] if d.startswith("torch")]
+    assert "torch==2.13.0" in project["optional-dependencies"]["training"]
+
+
+@pytest.mark.parametrize("launch", [s for s in STACK if s.host == "control"], ids=lambda s: s.name)
+def test_control_host_services_do_not_import_torch(launch):
+    code = f"import sys, {launch.module}.service; sys.exit('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
