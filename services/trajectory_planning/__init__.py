@@ -1,0 +1,1 @@
+"""trajectory-planning service (control host): Jaco2 waypoints → jerk-limited 100 Hz trajectory → setpoints."""

@@ -1,0 +1,157 @@
+"""Refuse bad Jaco2 waypoints with a typed reason, and unwrap continuous joints so moves take the short way."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from services.trajectory_planning.limits import KinematicLimits
+from shared.errors import MimicError
+from shared.robots.jaco2 import JACO2_JOINTS
+
+Reason = Literal["shape", "non_finite", "position_limit", "jump", "state"]
+REASONS: tuple[str, ...] = ("shape", "non_finite", "position_limit", "jump", "state")
+
+
+class WaypointError(MimicError):
+    """Waypoints (or the joint state they start from) were refused.
+
+    Attributes:
+        reason: one of REASONS, for counting rejections by kind.
+        index: the offending waypoint row (None for shape errors and the joint state).
+        joint: the offending joint name (None where not joint-specific).
+    """
+
+    def __init__(self, reason: Reason, message: str, index: int | None = None, joint: str | None = None):
+        self.reason, self.index, self.joint = reason, index, joint
+        super().__init__(f"{reason}: {message}")
+
+
+@dataclass(frozen=True)
+class ValidationSettings:
+    """Plausibility bounds.
+
+    Attributes:
+        max_step_rad: largest change of any joint between consecutive waypoints [rad] (after
+            unwrapping). The reach policy moves each joint at most 0.15 rad per step; 0.6 rad leaves 4×
+            margin and still catches a sign flip or a degree/radian mix-up.
+        max_start_step_rad: largest change from the current joint state to the first waypoint [rad];
+            the robot may start away from the policy's start pose, so this is looser.
+        limit_tolerance_rad: how far beyond a position limit a waypoint may lie (rounding) [rad].
+    """
+
+    max_step_rad: float = 0.6
+    max_start_step_rad: float = math.pi
+    limit_tolerance_rad: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if not (self.max_step_rad > 0 and self.max_start_step_rad > 0 and self.limit_tolerance_rad >= 0):
+            raise ValueError(f"ValidationSettings needs positive step bounds and a tolerance ≥ 0; got {self}")
+
+
+def _vector(values: object, what: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64)
+    if array.shape != (6,):
+        raise WaypointError("state", f"{what} needs 6 values (joint_1..joint_6); got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise WaypointError("state", f"{what} must be finite; got {array.tolist()}")
+    return array
+
+
+def _check_limits(q: np.ndarray, limits: KinematicLimits, tol: float, what: str, rows: np.ndarray | None) -> None:
+    bad = (q < limits.position_lower - tol) | (q > limits.position_upper + tol)
+    if np.any(bad):
+        row, col = np.argwhere(bad.reshape(-1, 6))[0]
+        value = q.reshape(-1, 6)[row, col]
+        lo, hi = limits.position_lower[col], limits.position_upper[col]
+        where = f"waypoint {row}" if rows is not None else what
+        raise WaypointError(
+            "position_limit" if rows is not None else "state",
+            f"{where}: {JACO2_JOINTS[col]} = {value:.4f} rad ({math.degrees(value):.1f}°) is outside "
+            f"[{lo:.4f}, {hi:.4f}] rad ([{math.degrees(lo):.1f}°, {math.degrees(hi):.1f}°])",
+            index=int(row) if rows is not None else None,
+            joint=JACO2_JOINTS[col],
+        )
+
+
+def validate_state(
+    position: object, velocity: object | None, limits: KinematicLimits, tolerance_rad: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check the current joint state: 6 finite positions [rad] within limits (± tolerance) and velocities [rad/s].
+
+    Returns:
+        (position, velocity) as float arrays of shape (6,); velocity zeros when None.
+
+    Raises:
+        WaypointError: reason "state".
+    """
+    q = _vector(position, "current position [rad]")
+    v = np.zeros(6) if velocity is None else _vector(velocity, "current velocity [rad/s]")
+    _check_limits(q, limits, tolerance_rad, "current position", None)
+    return q, v
+
+
+def unwrap_continuous(waypoints: np.ndarray, start: np.ndarray, continuous: np.ndarray) -> np.ndarray:
+    """Re-express continuous joints so each waypoint lies within π of the one before (the first: of `start`).
+
+    From 350° to 10° this gives 370°, i.e. the joint moves +20°, never −340°. Limited joints are unchanged.
+    """
+    previous = np.vstack([start[None, :], waypoints[:-1]])
+    step = waypoints - previous
+    wrapped = np.mod(step + np.pi, 2.0 * np.pi) - np.pi  # in [-π, π)
+    resolved = start + np.cumsum(wrapped, axis=0)
+    return np.where(continuous[None, :], resolved, waypoints)
+
+
+def validate_waypoints(
+    waypoints: object,
+    current_position: np.ndarray,
+    limits: KinematicLimits,
+    settings: ValidationSettings = ValidationSettings(),
+) -> np.ndarray:
+    """Check N×6 joint waypoints [rad] against the limits and return them with continuous joints unwrapped.
+
+    Args:
+        waypoints: N×6 joint angles [rad], joint_1..joint_6 per row, N ≥ 1.
+        current_position: the joint state the motion starts from [rad] (already validated).
+        limits: the arm's limits.
+        settings: plausibility bounds.
+
+    Returns:
+        (N, 6) float array; continuous joints continuous from `current_position` (may leave [0, 2π)).
+
+    Raises:
+        WaypointError: reason "shape", "non_finite", "position_limit" or "jump", with the row and joint.
+    """
+    try:
+        w = np.asarray(waypoints, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise WaypointError("shape", f"waypoints must be an N×6 array of numbers: {error}") from None
+    if w.ndim != 2 or w.shape[1] != 6 or w.shape[0] < 1:
+        raise WaypointError("shape", f"waypoints must be N×6 (N ≥ 1, columns {', '.join(JACO2_JOINTS)}); got shape {w.shape}")
+    finite = np.isfinite(w)
+    if not np.all(finite):
+        row, col = np.argwhere(~finite)[0]
+        raise WaypointError(
+            "non_finite", f"waypoint {row}: {JACO2_JOINTS[col]} is {w[row, col]}", index=int(row), joint=JACO2_JOINTS[col]
+        )
+    _check_limits(w, limits, settings.limit_tolerance_rad, "waypoints", np.arange(len(w)))
+    resolved = unwrap_continuous(w, current_position, limits.continuous)
+    steps = np.abs(np.diff(np.vstack([current_position[None, :], resolved]), axis=0))
+    bounds = np.full(len(w), settings.max_step_rad)
+    bounds[0] = settings.max_start_step_rad
+    too_far = steps > bounds[:, None]
+    if np.any(too_far):
+        row, col = np.argwhere(too_far)[0]
+        since = "the current state" if row == 0 else f"waypoint {row - 1}"
+        raise WaypointError(
+            "jump",
+            f"waypoint {row}: {JACO2_JOINTS[col]} moves {steps[row, col]:.3f} rad since {since}; "
+            f"at most {bounds[row]:.3f} rad is plausible",
+            index=int(row),
+            joint=JACO2_JOINTS[col],
+        )
+    return resolved
