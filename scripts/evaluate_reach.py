@@ -1,0 +1,66 @@
+"""Evaluate Jaco2 reach planners (seed 0 Tables 3–5, Figs. 17–18): markdown tables, JSON and PNGs.
+
+Run: .venv/bin/python scripts/evaluate_reach.py [--policy models/policies/jaco2_reach] [--baseline dls]
+         [--per-octant 200] [--heldout 1000] [--seed 20261213] --out runs/reach_eval
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from services.policy_inference.evaluate import EVAL_SEED, EvalSettings, evaluate, figures, markdown, write
+from services.policy_inference.rollout import dls_policy
+from shared.errors import MimicError
+
+DEFAULT_POLICY = "models/policies/jaco2_reach"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default=None, help=f"saved policy folder (default {DEFAULT_POLICY} if present; 'none': no learned policy)")
+    parser.add_argument("--baseline", choices=["dls", "none"], default="none",
+                        help="also evaluate a baseline planner (dls: damped-least-squares Jacobian controller)")
+    parser.add_argument("--per-octant", type=int, default=200, help="reaches per octant (seed Table 5: 200)")
+    parser.add_argument("--heldout", type=int, default=1000, help="held-out targets over all octants")
+    parser.add_argument("--seed", type=int, default=EVAL_SEED, help="target sampling seed (not training's)")
+    parser.add_argument("--out", default="runs/reach_eval", help="folder for reach_eval.{md,json} and figures")
+    args = parser.parse_args(argv)
+    settings = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed)
+    planners: list[tuple[str, object]] = []
+    policy_dir = args.policy or (DEFAULT_POLICY if Path(DEFAULT_POLICY, "policy.json").is_file() else None)
+    policy_dir = None if policy_dir == "none" else policy_dir
+    if policy_dir is not None:
+        from services.policy_inference.policy import Policy  # torch: only when a policy is evaluated
+
+        try:
+            planners.append(("ddpg_her", Policy.load(policy_dir)))
+        except MimicError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    if args.baseline == "dls":
+        planners.append(("dls", None))
+    if not planners:
+        print(f"error: no policy at {DEFAULT_POLICY} and no --baseline; nothing to evaluate", file=sys.stderr)
+        return 2
+    reports = []
+    for name, policy in planners:
+        if policy is None:  # the DLS controller needs the planner's env model; any ReachEnv's is the same
+            from services.policy_inference.env import ReachEnv
+
+            policy = dls_policy(ReachEnv(settings.rollout.env))
+        report, targets = evaluate(policy, settings, name)
+        report["source"] = policy_dir if name == "ddpg_her" else "services.policy_inference.rollout.dls_policy"
+        report["figures"] = [str(p) for p in figures(targets, args.out, name)]
+        reports.append(report)
+        print(f"{name}: {report['rollouts']} rollouts, {report['ms_per_step']:.3f} ms per step (policy + env)")
+    js, md = write(reports, args.out)
+    print(markdown(reports))
+    print(f"wrote {md}, {js} and {sum(len(r['figures']) for r in reports)} figures in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""A trained actor on disk (``actor.pt`` state_dict + ``policy.json`` stats) and its numpy forward pass.
+
+The forward pass is numpy, not torch: for a 3 x 256 MLP one call is a few tens of µs, where torch's
+per-call dispatch alone costs about as much; torch is only needed to read the weights file.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from services.policy_inference.ddpg import DDPGAgent, canonicalize
+from shared.errors import ModelError
+
+ACTOR_FILE = "actor.pt"
+STATS_FILE = "policy.json"
+FORMAT = "mimic.ddpg_her_actor/1"
+
+
+def save_policy(agent: DDPGAgent, out_dir: Path, action_low: np.ndarray, action_high: np.ndarray,
+                meta: dict) -> Path:
+    """Write the actor weights and everything needed to turn an observation into an action."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.save({k: v.detach().clone() for k, v in agent.actor.state_dict().items()}, out_dir / ACTOR_FILE)
+    cfg = agent.config
+    stats = {
+        "format": FORMAT,
+        "obs_dim": agent.obs_dim, "goal_dim": agent.goal_dim, "action_dim": agent.action_dim,
+        "obs_mean": agent.obs_norm.mean.tolist(), "obs_std": agent.obs_norm.std.tolist(),
+        "goal_mean": agent.goal_norm.mean.tolist(), "goal_std": agent.goal_norm.std.tolist(),
+        "delta_mean": agent.delta_norm.mean.tolist(), "delta_std": agent.delta_norm.std.tolist(),
+        "clip_obs": cfg.clip_obs, "norm_clip": cfg.norm_clip, "goal_delta": cfg.goal_delta,
+        "action_low": np.asarray(action_low, float).tolist(),
+        "action_high": np.asarray(action_high, float).tolist(),
+        "ddpg": cfg.to_json(), **meta,
+    }
+    (out_dir / STATS_FILE).write_text(json.dumps(stats, indent=1))
+    return out_dir
+
+
+class Policy:
+    """Deterministic actor: goal-env observation dict -> action in the env's action space."""
+
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], stats: dict) -> None:
+        self.weights, self.stats = weights, stats
+        f32 = lambda key: np.asarray(stats[key], np.float32)  # noqa: E731
+        self.obs_mean, self.obs_std = f32("obs_mean"), f32("obs_std")
+        self.goal_mean, self.goal_std = f32("goal_mean"), f32("goal_std")
+        self.delta_mean, self.delta_std = f32("delta_mean"), f32("delta_std")
+        self.clip_obs, self.norm_clip, self.goal_delta = stats["clip_obs"], stats["norm_clip"], stats["goal_delta"]
+        low, high = f32("action_low"), f32("action_high")
+        self.action_mid, self.action_half = (high + low) / 2, (high - low) / 2
+
+    @classmethod
+    def load(cls, directory: Path | str) -> Policy:
+        """Read ``actor.pt`` and ``policy.json`` from ``directory``.
+
+        Raises:
+            ModelError: a file is missing or is not a mimic DDPG+HER actor.
+        """
+        directory = Path(directory)
+        try:
+            stats = json.loads((directory / STATS_FILE).read_text())
+            state = torch.load(directory / ACTOR_FILE, map_location="cpu", weights_only=True)
+        except (OSError, json.JSONDecodeError, RuntimeError) as exc:
+            raise ModelError(f"{directory}: expected {ACTOR_FILE} and {STATS_FILE} of a saved policy: {exc}") from exc
+        if stats.get("format") != FORMAT:
+            raise ModelError(f"{directory / STATS_FILE}: format {stats.get('format')!r}, expected {FORMAT!r}")
+        linear = sorted({int(k.split(".")[0]) for k in state if k.endswith(".weight")})
+        weights = [(state[f"{i}.weight"].numpy().T.copy(), state[f"{i}.bias"].numpy().copy()) for i in linear]
+        return cls(weights, stats)
+
+    def features(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        c, n = self.clip_obs, self.norm_clip
+        if self.stats["ddpg"].get("z4") is not None:
+            obs, achieved, goal = canonicalize(obs, achieved, goal, self.stats["ddpg"]["z4"])
+        obs, achieved, goal = np.clip(obs, -c, c), np.clip(achieved, -c, c), np.clip(goal, -c, c)
+        parts = [np.clip((obs - self.obs_mean) / self.obs_std, -n, n),
+                 np.clip((goal - self.goal_mean) / self.goal_std, -n, n)]
+        if self.goal_delta:
+            parts.append(np.clip((goal - achieved - self.delta_mean) / self.delta_std, -n, n))
+        return np.concatenate(parts, axis=-1).astype(np.float32)
+
+    def act_normalized(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The actor's tanh output in [-1, 1]^action_dim (batch or single)."""
+        x = self.features(obs, achieved, goal)
+        for i, (w, b) in enumerate(self.weights):
+            x = x @ w + b
+            if i < len(self.weights) - 1:
+                np.maximum(x, 0.0, out=x)
+        return np.tanh(x)
+
+    def act(self, observation: dict) -> np.ndarray:
+        """Action for one goal-env observation dict (keys observation/achieved_goal/desired_goal)."""
+        u = self.act_normalized(np.asarray(observation["observation"], np.float32),
+                                np.asarray(observation["achieved_goal"], np.float32),
+                                np.asarray(observation["desired_goal"], np.float32))
+        return self.action_mid + self.action_half * u
