@@ -48,8 +48,10 @@ def open_session(settings: ServiceSettings) -> zenoh.Session:
     return zenoh.open(zenoh_config(settings.router, settings.mode))
 
 
-def json_reply(query: zenoh.Query, body: Any) -> None:
-    query.reply(query.key_expr, json.dumps(body, default=str).encode(), encoding=zenoh.Encoding.APPLICATION_JSON)
+def json_reply(query: zenoh.Query, body: Any, key: str | None = None) -> None:
+    """Reply JSON on ``key``: the queryable's own key, so a wildcard query (``mimic/service/*/health``) gets
+    one reply per service instead of replies that consolidate into one under the query's key."""
+    query.reply(key or query.key_expr, json.dumps(body, default=str).encode(), encoding=zenoh.Encoding.APPLICATION_JSON)
 
 
 def query_body(query: zenoh.Query) -> dict[str, Any]:
@@ -174,8 +176,9 @@ class Node:
         self._closers: list[Callable[[], None]] = []
         self._deliveries: list[_Delivery] = []
         self._token = session.liveliness().declare_token(self.keys.service_token(contract.name, settings.instance))
-        self._declare_query(self.keys.service_health(contract.name), lambda q: json_reply(q, self.health().model_dump(mode="json")))
-        self._declare_query(self.keys.service_schema(contract.name), lambda q: json_reply(q, contract.schema()))
+        health_key, schema_key = self.keys.service_health(contract.name), self.keys.service_schema(contract.name)
+        self._declare_query(health_key, lambda q: json_reply(q, self.health().model_dump(mode="json"), health_key))
+        self._declare_query(schema_key, lambda q: json_reply(q, contract.schema(), schema_key))
 
     # -- counters -------------------------------------------------------------------------------
     def count_in(self, key: str) -> None:
@@ -222,8 +225,13 @@ class Node:
         self._closers.append(pub.close)
         return pub
 
-    def subscribe(self, topic: str, callback: Callable[[Message], None]) -> None:
-        """Decode ``topic`` with its model; deliver valid messages to ``callback`` on a worker thread."""
+    def subscribe(self, topic: str, callback: Callable[[Message], None],
+                  on_reject: Callable[[bytes, str], None] | None = None) -> None:
+        """Decode ``topic`` with its model; deliver valid messages to ``callback`` on a worker thread.
+
+        ``on_reject(payload, reason)``, when given, is also called (on zenoh's thread) for every
+        payload that was rejected, so a service can answer the sender (e.g. a goal's status).
+        """
         port = self.contract.port(topic)
         key = self.keys.topic(topic)
         delivery = _Delivery(key, callback, port.latest, self.error)
@@ -235,6 +243,8 @@ class Node:
                 message = codec.decode(sample.payload.to_bytes(), model)
             except DecodeError as exc:
                 self.reject(key, str(exc))
+                if on_reject is not None:
+                    on_reject(sample.payload.to_bytes(), str(exc))
                 return
             self.count_in(key)
             delivery.offer(message)
@@ -252,11 +262,11 @@ class Node:
         def on_query(query: zenoh.Query) -> None:
             try:
                 body = query_body(query)
-                json_reply(query, {"ok": True, "result": handler(body)})
+                json_reply(query, {"ok": True, "result": handler(body)}, key)
                 self.count_in(key)
             except MimicError as exc:
                 self.reject(key, str(exc))
-                json_reply(query, {"ok": False, "error": str(exc)})
+                json_reply(query, {"ok": False, "error": str(exc)}, key)
 
         self._declare_query(key, on_query)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import threading
 import time
 
@@ -157,3 +159,23 @@ def test_publisher_stamps_sequence_source_and_origin(router, session, collect):
     finally:
         node.close()
         s.close()
+
+
+def test_a_wildcard_health_query_gets_one_reply_per_service(router, session):
+    """`zenoh get -s 'mimic/service/*/health'` must list every service, not one consolidated reply."""
+    other = dataclasses.replace(CONTRACT, name="probe-two")
+    nodes = [_node(router, root="wild")]
+    settings = ServiceSettings(router=router, root="wild", instance="i2")
+    s2 = open_session(settings)
+    nodes.append((s2, Node(s2, other, settings)))
+    try:
+        for _, node in nodes:
+            node.ready()
+        time.sleep(0.2)
+        replies = [r.ok for r in session.get("wild/service/*/health", timeout=5) if r.ok]
+        assert sorted(json.loads(r.payload.to_bytes())["service"] for r in replies) == ["probe", "probe-two"]
+        assert sorted(str(r.key_expr) for r in replies) == ["wild/service/probe-two/health", "wild/service/probe/health"]
+    finally:
+        for s, node in nodes:
+            node.close()
+            s.close()
