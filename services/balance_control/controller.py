@@ -1,0 +1,386 @@
+"""BalanceController: joint targets + mode (+ walk command) -> a stable NAO joint command, once per control period."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from services.balance_control.footsteps import Footstep, WalkCommand
+from services.balance_control.gait import Gait, GaitSettings
+from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, rotation_error
+from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode, support_sides
+from services.balance_control.transitions import (
+    Phase, Snapshot, SupportMachine, TickPlan, TransitionSettings, flat, mode_from_contacts,
+)
+from shared.errors import ModelError, SolverError
+from shared.robots.nao import ACTUATED_JOINTS, NAO_JOINTS, joint_vector, load_model, stand_pose
+
+POLYGON_ROWS = 8
+"""CoM-polygon inequality rows per period (a hull of two soles has at most 8 edges)."""
+
+LEG_JOINTS = tuple(n for n in NAO_JOINTS if any(k in n for k in ("Hip", "Knee", "Ankle")))
+
+
+@dataclass(frozen=True)
+class BalanceSettings:
+    """Attributes: dt_s control period [s]; target_gain fraction of the target error closed per period;
+    foot_gain / task_gain feedback per period on fixed-foot drift / task errors; *_weight task weights
+    (joint tracking has weight 1); polygon_time_s: the CoM may approach a polygon edge at
+    (distance / polygon_time_s), so it slows down smoothly (no jerk that tips the real robot);
+    com_time_s: time constant of the CoM tasks' feedback [s]; com_speed cap [m/s] of CoM motion toward a (shrunk) polygon it is outside of;
+    max_com_speed / max_walk_com_speed [m/s] (and qp.max_base_rate) keep motion quasi-static
+    (seed 2 §5 treats imitation as quasi-static: faster motion topples the robot in physics even
+    with the static CoM inside the polygon); droop_compensation: add the static gravity torque /
+    servo kp to each setpoint (position servos sag under load; NAO's hip roll by ~2 deg on one leg);
+    leg_blend_s: when the legs go back to imitating (single support reached, back in double
+    support) their target rates and weights ramp up over this time [s]: a leg that snapped back to
+    its target at full rate rocks the support foot onto an edge in physics.
+    """
+
+    dt_s: float = 0.01
+    target_gain: float = 0.1
+    foot_gain: float = 0.5
+    task_gain: float = 0.3
+    polygon_time_s: float = 0.25
+    com_time_s: float = 0.3
+    com_speed: float = 0.03
+    max_com_speed: float = 0.03
+    max_walk_com_speed: float = 0.4
+    com_weight: float = 100.0
+    com_height_weight: float = 30.0
+    swing_weight: float = 300.0
+    torso_weight: float = 10.0
+    hold_leg_weight: float = 0.1
+    leg_blend_s: float = 2.0
+    droop_compensation: bool = True
+    qp: QpSettings = field(default_factory=QpSettings)
+    transitions: TransitionSettings = field(default_factory=TransitionSettings)
+    gait: GaitSettings = field(default_factory=GaitSettings)
+
+    def __post_init__(self) -> None:
+        if abs(self.qp.dt_s - self.dt_s) > 1e-12:
+            object.__setattr__(self, "qp", QpSettings(**{**self.qp.__dict__, "dt_s": self.dt_s}))
+        if not (0 < self.target_gain <= 1 and 0 < self.foot_gain <= 1 and 0 < self.task_gain <= 1):
+            raise ModelError("BalanceSettings: target_gain, foot_gain and task_gain must lie in (0, 1]")
+        if not self.leg_blend_s > 0:
+            raise ModelError(f"BalanceSettings: leg_blend_s must be > 0 [s], got {self.leg_blend_s}")
+
+
+class MeasuredState(NamedTuple):
+    """What the robot reports: joint angles (mapping or 26 in NAO_JOINTS order), torso pose or None."""
+
+    q: Mapping[str, float] | np.ndarray
+    base_pos: np.ndarray | None = None
+    base_quat: np.ndarray | None = None
+
+
+class Diagnostics(NamedTuple):
+    """phase/mode now; com_margin_m: QP model's CoM distance inside the (unshrunk) support polygon [m];
+    measured_com_margin_m: the same for the measured state (nan without a base pose); qp_status;
+    solve_time_s; held: the QP failed and the last stable pose was held; error: its message."""
+
+    phase: str
+    mode: str
+    com_margin_m: float
+    measured_com_margin_m: float
+    qp_status: str
+    solve_time_s: float
+    held: bool
+    error: str | None
+    com_world: np.ndarray
+
+
+class ControlOutput(NamedTuple):
+    """The command for ACTUATED_JOINTS: servo setpoints [rad] (Theta_S plus the droop compensation),
+    velocities [rad/s] (theta_dot_S), the stable pose Theta_S itself [rad], and diagnostics."""
+
+    names: tuple[str, ...]
+    positions: np.ndarray
+    velocities: np.ndarray
+    stable: np.ndarray
+    diagnostics: Diagnostics
+
+
+def _rotz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _clip_norm(v: np.ndarray, cap: float) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v if n <= cap else v * (cap / n)
+
+
+class BalanceController:
+    """Whole-body balancer of seeds 1-2 with support transitions and ZMP walking; call step() every dt_s."""
+
+    def __init__(self, settings: BalanceSettings = BalanceSettings(), model: mujoco.MjModel | None = None) -> None:
+        self.settings = settings
+        self.model = load_model(scene=False) if model is None else model
+        self.qp = WholeBodyQp(self.model, settings.qp)
+        self.feet = Feet(self.model)
+        self.machine = SupportMachine(settings.transitions, settings.dt_s)
+        self._fk = mujoco.MjData(self.model)
+        self._act = np.array([NAO_JOINTS.index(n) for n in ACTUATED_JOINTS])
+        self._legs = np.array([NAO_JOINTS.index(n) for n in LEG_JOINTS])
+        self._site = self.feet.site
+        act_ids = [self.model.actuator(n).id for n in ACTUATED_JOINTS]
+        self._kp = self.model.actuator_gainprm[act_ids, 0].copy()
+        self._ctrl_lo, self._ctrl_hi = self.model.actuator_ctrlrange[act_ids].T.copy()
+        self._lhyp, self._rhyp = NAO_JOINTS.index("LHipYawPitch"), NAO_JOINTS.index("RHipYawPitch")
+        self.gait: Gait | None = None
+        self._k = 0
+        self.pending: WalkCommand | None = None
+        self.refs: dict[str, FootPose] = {}
+        self.targets = joint_vector(stand_pose())
+        self.last_error: SolverError | None = None
+        self.last_problem: Problem | None = None
+        self.ground_z = 0.0
+        self.initialized = False
+
+    # --- state ---------------------------------------------------------------------------
+    def reset(self, q=None, base_pos=None, base_quat=None) -> None:
+        """Put the QP model at joint angles q (default the stand pose) with the soles on z = 0 (or at
+        the given torso pose), both feet fixed where they are, phase double."""
+        vec = joint_vector(stand_pose() if q is None else q)
+        d = self.qp.data
+        d.qpos[:] = 0.0
+        d.qpos[3] = 1.0
+        d.qpos[self.qp.qadr] = vec
+        if base_quat is not None:
+            quat = np.asarray(base_quat, dtype=float)
+            d.qpos[3:7] = quat / np.linalg.norm(quat)
+        self.qp.forward()
+        if base_pos is not None:
+            d.qpos[:3] = base_pos
+        else:
+            d.qpos[2] -= min(self.feet.corners(d, s)[:, 2].min() for s in SIDES)
+        self.qp.forward()
+        self.ground_z = float(min(self.feet.corners(d, s)[:, 2].min() for s in SIDES))
+        self.refs = {s: self.feet.pose(d, s) for s in SIDES}
+        self.targets = vec.copy()
+        self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
+        self.gait, self.pending, self.initialized = None, None, True
+        self._leg_blend = 1.0
+
+    @property
+    def stable_pose(self) -> np.ndarray:
+        """Theta_S in NAO_JOINTS order [rad]."""
+        return self.qp.joints
+
+    def _update_targets(self, targets: Mapping[str, float] | None) -> None:
+        if targets is None:
+            return
+        unknown = sorted(set(targets) - set(NAO_JOINTS))
+        if unknown:
+            raise ModelError(f"unknown NAO joint(s) {unknown}; NAO joints are: {', '.join(NAO_JOINTS)}")
+        vec = self.targets.copy()
+        for name, value in targets.items():
+            vec[NAO_JOINTS.index(name)] = float(value)
+        if name_bad := [n for n, x in zip(NAO_JOINTS, vec) if not math.isfinite(x)]:
+            raise ModelError(f"non-finite joint target(s) for {name_bad}")
+        if "LHipYawPitch" in targets:
+            vec[NAO_JOINTS.index("RHipYawPitch")] = vec[NAO_JOINTS.index("LHipYawPitch")]
+        self.targets = vec
+
+    # --- one period ----------------------------------------------------------------------
+    def step(
+        self,
+        targets: Mapping[str, float] | None,
+        mode: object = Mode.DOUBLE,
+        walk: WalkCommand | None = None,
+        measured: MeasuredState | None = None,
+        contacts: tuple[bool, bool] | None = None,
+    ) -> ControlOutput:
+        """One control period.
+
+        Args:
+            targets: latest joint targets Theta_T by name [rad] (omitted joints keep their last
+                target; None keeps all).
+            mode: requested support mode (Mode, "double"/"left"/"right"/"walking" or the mapper's enum).
+            walk: a locomotion command; walked from double support, queued while busy.
+            measured: robot state; initialises the QP model on the first call and gives the measured CoM margin.
+            contacts: FSR (left, right) of the demonstrator; when given it decides the mode (seed 1 Table 2).
+
+        Returns:
+            ControlOutput with Theta_S for ACTUATED_JOINTS. A QP failure holds the last stable pose
+            (held=True, the SolverError kept in last_error).
+
+        Raises:
+            ModelError: unknown joint names, non-finite targets or an unknown mode.
+        """
+        if not self.initialized:
+            if measured is not None:
+                self.reset(measured.q, measured.base_pos, measured.base_quat)
+            else:
+                self.reset()
+        self._update_targets(targets)
+        requested = parse_mode(mode)
+        if contacts is not None:
+            requested = mode_from_contacts(bool(contacts[0]), bool(contacts[1]), self.machine.mode)
+        if requested == Mode.WALKING:
+            requested = Mode.DOUBLE
+        if walk is not None:
+            self.pending = WalkCommand(*walk)
+        if self.gait is None and self.pending is not None:
+            if self.machine.phase == Phase.DOUBLE:
+                self._start_walk(self.pending)
+                self.pending = None
+            else:
+                requested = Mode.DOUBLE
+        qp, d = self.qp, self.qp.data
+        if self.gait is not None:
+            plan = self.gait.tick(self._k)
+            self._k += 1
+        else:
+            snap = Snapshot(qp.com(), {s: self.feet.pose(d, s) for s in SIDES}, lambda sides: self.feet.polygon(d, sides))
+            plan = self.machine.update(requested, snap)
+        self._fix_feet(plan)
+        self._leg_blend = min(1.0, self._leg_blend + self.settings.dt_s / self.settings.leg_blend_s) \
+            if plan.imitate_legs else 0.0
+        rates, tasks = self._objective(plan)
+        eqs, ineqs = self._constraints(plan)
+        problem = qp.build(rates, eqs, ineqs, tasks, joint_weights=self._weights(plan))
+        self.last_problem = problem
+        held, error, status, elapsed = False, None, "", 0.0
+        v = np.zeros(qp.nv)
+        try:
+            sol = qp.solve(problem)
+            v, status, elapsed = sol.v, sol.status, sol.solve_time_s
+            qp.integrate(v)
+        except SolverError as exc:
+            self.last_error, held, error, status = exc, True, str(exc), "failed"
+        if self.gait is not None and self.gait.done(self._k):
+            self.gait = None
+            self.machine.phase = Phase.DOUBLE
+        sides = plan.polygon or plan.fixed
+        com = qp.com()
+        margin = self.feet.polygon(d, sides).distance_inside(com)
+        diag = Diagnostics(plan.phase.value, self.machine.mode.value if self.gait is None else Mode.WALKING.value,
+                           margin, self._measured_margin(measured, sides), status, elapsed, held, error, com)
+        q = qp.joints[self._act]
+        cmd = q + self._droop(plan.fixed) if self.settings.droop_compensation else q
+        cmd = np.clip(cmd, self._ctrl_lo, self._ctrl_hi)
+        return ControlOutput(ACTUATED_JOINTS, cmd, v[qp.dof][self._act], q, diag)
+
+    def _droop(self, support: tuple[str, ...]) -> np.ndarray:
+        """Setpoint offsets tau / kp [rad] that make the servos hold Theta_S under the static gravity
+        load, the feet's wrenches taken as the min-norm solution of the base's equilibrium."""
+        m, d, qp = self.model, self.qp.data, self.qp
+        bias = np.zeros(m.nv)
+        mujoco.mj_rne(m, d, 0, bias)  # qvel = 0 in the QP model: gravity only
+        J = np.vstack([qp.site_jacobian(self._site[s]) for s in support])
+        b = slice(qp.base_dof, qp.base_dof + 6)
+        wrench = np.linalg.lstsq(J[:, b].T, bias[b], rcond=None)[0]
+        tau = (bias - J.T @ wrench)[qp.dof]
+        tau[self._lhyp] += tau[self._rhyp]  # one motor drives both (the equality transmits the rest)
+        return tau[self._act] / self._kp
+
+    def _start_walk(self, command: WalkCommand) -> None:
+        d = self.qp.data
+        feet = {s: self.refs.get(s, self.feet.pose(d, s)) for s in SIDES}
+        steps = {s: Footstep(s, float(f.position[0]), float(f.position[1]), f.yaw) for s, f in feet.items()}
+        offsets = {s: self.feet.sole_offset(s) for s in SIDES}
+        gait = Gait(steps["left"], steps["right"], command, self.qp.com(), self.ground_z, offsets,
+                    self.settings.dt_s, self.settings.gait)
+        if gait.steps:
+            self.gait, self._k = gait, 0
+            self.machine.phase = Phase.WALK
+
+    def _fix_feet(self, plan: TickPlan) -> None:
+        """Keep references for fixed feet; a foot that just became fixed is pinned flat on the ground."""
+        d = self.qp.data
+        for s in SIDES:
+            if s not in plan.fixed:
+                self.refs.pop(s, None)
+            elif s not in self.refs:
+                pose = self.feet.pose(d, s)
+                pos = pose.position.copy()
+                pos[2] = self.ground_z
+                self.refs[s] = FootPose(pos, flat(pose.rotation))
+
+    def _weights(self, plan: TickPlan) -> np.ndarray:
+        w = np.ones(len(NAO_JOINTS))
+        hold = self.settings.hold_leg_weight
+        w[self._legs] = hold + (1.0 - hold) * self._leg_blend
+        return w
+
+    def _objective(self, plan: TickPlan) -> tuple[np.ndarray, list[Task]]:
+        s, qp, dt = self.settings, self.qp, self.settings.dt_s
+        rates = qp.target_rates(self.targets, s.target_gain)
+        rates[self._legs] *= self._leg_blend
+        tasks: list[Task] = []
+        jcom = qp.com_jacobian()
+        com = qp.com()
+        if plan.com_target is not None:
+            ff = np.zeros(2) if plan.com_velocity is None else plan.com_velocity
+            cap = s.com_speed if plan.com_velocity is None else 1.0
+            fb = _clip_norm((plan.com_target - com[:2]) / s.com_time_s, cap)
+            tasks.append(Task(jcom[:2], ff + fb, s.com_weight if plan.com_weight is None else plan.com_weight))
+        if plan.com_height is not None:
+            tasks.append(Task(jcom[2:3], np.array([s.task_gain * (plan.com_height - com[2]) / dt]), s.com_height_weight))
+        if plan.swing is not None and not plan.swing_hard:
+            tasks.append(Task(qp.site_jacobian(self._site[plan.swing.side]), self._swing_velocity(plan), s.swing_weight))
+        if plan.phase == Phase.WALK:
+            yaws = [self.feet.pose(qp.data, f).yaw for f in SIDES]
+            yaw = yaws[0] + 0.5 * math.atan2(math.sin(yaws[1] - yaws[0]), math.cos(yaws[1] - yaws[0]))
+            rot = qp.data.xmat[qp.torso].reshape(3, 3)
+            err = rotation_error(rot, _rotz(yaw))
+            tasks.append(Task(qp.body_rotation_jacobian(qp.torso), s.task_gain * err / dt, s.torso_weight))
+        return rates, tasks
+
+    def _swing_velocity(self, plan: TickPlan) -> np.ndarray:
+        """Desired free-foot twist: feed-forward plus capped feedback toward the target pose."""
+        s, sw = self.settings, plan.swing
+        pose = self.feet.pose(self.qp.data, sw.side)
+        lin = sw.velocity + _clip_norm(s.task_gain * (sw.position - pose.position) / s.dt_s, sw.max_speed)
+        ang = _clip_norm(s.task_gain * rotation_error(pose.rotation, sw.rotation) / s.dt_s, 2.0)
+        return np.concatenate([lin, ang])
+
+    def _constraints(self, plan: TickPlan) -> tuple[list[Equality], list[Inequality]]:
+        s, qp, dt = self.settings, self.qp, self.settings.dt_s
+        eqs: list[Equality] = []
+        for side in plan.fixed:
+            ref, pose = self.refs[side], self.feet.pose(qp.data, side)
+            err = np.concatenate([ref.position - pose.position, rotation_error(pose.rotation, ref.rotation)])
+            eqs.append(Equality(qp.site_jacobian(self._site[side]), s.foot_gain * err / dt))
+        if plan.swing is not None and plan.swing_hard:
+            eqs.append(Equality(qp.site_jacobian(self._site[plan.swing.side]), self._swing_velocity(plan)))
+        ineqs: list[Inequality] = []
+        cap = s.com_speed
+        jxy = qp.com_jacobian()[:2]
+        vmax = s.max_walk_com_speed if plan.phase == Phase.WALK else s.max_com_speed
+        ineqs.append(Inequality(np.vstack([jxy, -jxy]), np.full(4, vmax)))
+        # fixed row counts (polygon padded to POLYGON_ROWS, a clearance row always) keep the QP's
+        # shape constant within a support mode, so the OSQP back end reuses its set-up solver.
+        G, h = np.zeros((POLYGON_ROWS + 1, qp.nv)), np.full(POLYGON_ROWS + 1, 1e3)
+        if plan.polygon is not None:
+            poly = self.feet.polygon(qp.data, plan.polygon).shrunk(plan.margin_m)
+            com = qp.com()
+            rows = np.arange(POLYGON_ROWS) % len(poly.offsets)
+            dist = poly.offsets[rows] - poly.normals[rows] @ com[:2]
+            G[:POLYGON_ROWS] = poly.normals[rows] @ jxy
+            h[:POLYGON_ROWS] = np.maximum(dist / s.polygon_time_s, -cap)
+        if plan.clearance is not None:
+            lowest = min(self.feet.corners(qp.data, plan.clearance)[:, 2])
+            gap = lowest - (self.ground_z + s.transitions.clearance_m)
+            G[-1] = -qp.site_jacobian(self._site[plan.clearance])[2]
+            h[-1] = max(gap / s.polygon_time_s, -cap)
+        ineqs.append(Inequality(G, h))
+        return eqs, ineqs
+
+    def _measured_margin(self, measured: MeasuredState | None, sides: tuple[str, ...]) -> float:
+        if measured is None or measured.base_pos is None or measured.base_quat is None:
+            return float("nan")
+        d = self._fk
+        d.qpos[:3] = measured.base_pos
+        d.qpos[3:7] = np.asarray(measured.base_quat, dtype=float) / np.linalg.norm(measured.base_quat)
+        d.qpos[self.qp.qadr] = joint_vector(measured.q)
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        return self.feet.polygon(d, support_sides(self.machine.mode)).distance_inside(d.subtree_com[self.qp.torso])

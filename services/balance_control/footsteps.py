@@ -1,0 +1,103 @@
+"""Footstep plan for a commanded displacement (dx, dy) and turn dtheta in the robot's base frame."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from shared.errors import ModelError
+
+
+class WalkCommand(NamedTuple):
+    """A locomotion command (seed 2 §3.5): forward dx_m, leftward dy_m [m], counter-clockwise dtheta_rad [rad]."""
+
+    dx_m: float
+    dy_m: float
+    dtheta_rad: float
+
+
+class Footstep(NamedTuple):
+    """A foot placement on the ground: side, sole-site x, y [m] and yaw [rad] in the world."""
+
+    side: str
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class FootstepSettings:
+    """Attributes: max_step_x_m / max_step_y_m / max_step_yaw_rad: largest change of one foot's
+    placement in one step (forward, sideways, turn); stance_width_m: sole-site distance of the feet;
+    min_width_m: the swing foot never lands closer than this to the stance foot, sideways;
+    max_command: largest accepted |dx|, |dy| [m] and |dtheta| [rad] of one command."""
+
+    max_step_x_m: float = 0.05
+    max_step_y_m: float = 0.04
+    max_step_yaw_rad: float = 0.3
+    stance_width_m: float = 0.1
+    min_width_m: float = 0.1
+    max_command: tuple[float, float, float] = (1.0, 0.5, math.pi)
+
+
+def wrap(angle: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    return float(math.atan2(math.sin(angle), math.cos(angle)))
+
+
+def plan_footsteps(
+    left: Footstep, right: Footstep, command: WalkCommand, settings: FootstepSettings = FootstepSettings()
+) -> list[Footstep]:
+    """Alternating footsteps that carry the feet from (left, right) to the commanded displacement.
+
+    The body frame (feet midpoint, mean heading) moves in N equal increments; step i puts one foot
+    at increment i, so each foot advances up to two increments per step and passes the other
+    (sideways, the trailing foot stops at min_width_m). A last step brings the feet together.
+    The first step is taken by the foot on the side of the sideways motion (or of the turn).
+
+    Raises:
+        ModelError: a non-finite command or one beyond max_command.
+    """
+    cmd = np.array(command, dtype=float)
+    if cmd.shape != (3,) or not np.all(np.isfinite(cmd)) or np.any(np.abs(cmd) > settings.max_command):
+        raise ModelError(f"walk command must be 3 finite numbers within ±{settings.max_command}, got {command}")
+    yaw0 = wrap(left.yaw + 0.5 * wrap(right.yaw - left.yaw))
+    mid0 = np.array([(left.x + right.x) / 2, (left.y + right.y) / 2])
+    c0, s0 = math.cos(yaw0), math.sin(yaw0)
+    disp = np.array([c0 * cmd[0] - s0 * cmd[1], s0 * cmd[0] + c0 * cmd[1]])
+    n = int(max(
+        math.ceil(abs(cmd[0]) / (settings.max_step_x_m / 2) - 1e-9),
+        math.ceil(abs(cmd[1]) / (settings.max_step_y_m / 2) - 1e-9),
+        math.ceil(abs(cmd[2]) / (settings.max_step_yaw_rad / 2) - 1e-9),
+    ))
+    if n == 0:
+        return []
+    lead = "left" if (cmd[1] > 1e-9 or (abs(cmd[1]) <= 1e-9 and cmd[2] >= 0)) else "right"
+    feet = {"left": left, "right": right}
+    steps: list[Footstep] = []
+
+    def place(side: str, i: int) -> Footstep:
+        f = i / n
+        yaw = yaw0 + f * cmd[2]
+        sign = 1.0 if side == "left" else -1.0
+        off = np.array([-math.sin(yaw), math.cos(yaw)]) * sign * settings.stance_width_m / 2
+        p = mid0 + f * disp + off
+        stance = feet["right" if side == "left" else "left"]
+        ys = np.array([-math.sin(stance.yaw), math.cos(stance.yaw)]) * sign  # from stance toward this side
+        rel = p - np.array([stance.x, stance.y])
+        lateral = float(rel @ ys)
+        if lateral < settings.min_width_m:
+            p = p + ys * (settings.min_width_m - lateral)
+        return Footstep(side, float(p[0]), float(p[1]), wrap(yaw))
+
+    side = lead
+    for i in range(1, n + 1):
+        feet[side] = place(side, i)
+        steps.append(feet[side])
+        side = "right" if side == "left" else "left"
+    feet[side] = place(side, n)
+    steps.append(feet[side])
+    return steps

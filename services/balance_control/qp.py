@@ -1,0 +1,261 @@
+"""Velocity-level whole-body balance QP (seed 2 eqs. 34-36, seed 1 eq. 7) over the joint rates and the floating base's twist.
+
+The QP holds its own kinematic model of the robot (one MjData): Jacobians come from MuJoCo
+(mj_jacSite, mj_jacSubtreeCom) at that configuration, and the solution is integrated into it with
+mj_integratePos, so the stable pose Theta_S is the model's joint configuration.
+
+Formulation, solved once per control period dt (10 ms by default):
+
+* variable v (32): MuJoCo's qvel of the NAO model: the torso's free-joint twist (linear [m/s],
+  angular [rad/s], 6) then the 26 joint rates theta_dot [rad/s] (RHipYawPitch included);
+* cost: 1/2 sum_j w_j (theta_dot_j - theta_dot_T,j)^2 + 1/2 w_b ||v_base||^2 + tasks, with
+  theta_dot_T = target_gain (Theta_T - Theta_S) / dt (eq. 34; w_j = 1, the legs' lower while a
+  transition holds them, w_b = base_weight, tiny: the base moves as the feet allow) and weighted
+  tasks 1/2 w ||J v - x_dot*||^2: CoM xy toward a target (shift, single support, walking: the ZMP
+  preview CoM), CoM height, swing-foot twist, torso heading (walking);
+* equalities: each support foot's 6-D sole twist J_foot v = foot_gain e / dt (e: its pose error to
+  the fixed, flat reference: zero drift), the swing foot's twist while walking, and
+  RHipYawPitch rate = LHipYawPitch rate (one motor) (eq. 35);
+* inequalities (eq. 36): CoM xy speed |J_com,xy v| <= max_com_speed (quasi-static motion);
+  n_i . J_com,xy v <= max(d_i / polygon_time_s, -com_speed) for each edge i of the current
+  mode's support polygon shrunk by its margin (d_i: the CoM ground projection's distance to
+  the shrunk edge [m]; 8 rows, a hull of two soles has at most 8 edges), and a free foot's
+  clearance above the floor in single support;
+* bounds: joint rates within velocity_scale x vendor vmax and a damper toward the position
+  limits, (qmin - q) limit_gain / dt <= theta_dot <= (qmax - q) limit_gain / dt; base rate
+  bounds max_base_rate.
+
+The default back end (solver.py) eliminates the equalities and solves the rest with a persistent,
+warm-started OSQP; a failure raises SolverError with the Problem attached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from services.balance_control.solver import SOLVERS, OsqpBackend, solve_qpsolvers, timed
+from shared.errors import ModelError
+from shared.robots.nao import NAO_JOINTS, joint_limits, velocity_limits
+
+
+class Problem(NamedTuple):
+    """min 1/2 x'Px + q'x  s.t.  Gx <= h, Ax = b, lb <= x <= ub (x = qvel: base twist, then joint rates)."""
+
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray | None
+    h: np.ndarray | None
+    A: np.ndarray | None
+    b: np.ndarray | None
+    lb: np.ndarray
+    ub: np.ndarray
+
+
+class Solution(NamedTuple):
+    """A QP solution: the generalised velocity v [m/s, rad/s] in MuJoCo's qvel layout."""
+
+    v: np.ndarray
+    status: str
+    solve_time_s: float
+
+
+class Task(NamedTuple):
+    """A weighted least-squares objective term 1/2 w ||J v - velocity||^2."""
+
+    jacobian: np.ndarray
+    velocity: np.ndarray
+    weight: float
+
+
+class Equality(NamedTuple):
+    """Rows A v = b."""
+
+    A: np.ndarray
+    b: np.ndarray
+
+
+class Inequality(NamedTuple):
+    """Rows G v <= h."""
+
+    G: np.ndarray
+    h: np.ndarray
+
+
+@dataclass(frozen=True)
+class QpSettings:
+    """Attributes:
+    dt_s: control period = integration step [s].
+    base_weight: cost weight on the base twist (small: the base moves as the feet constraints need).
+    limit_gain: fraction of the distance to a joint limit that one period may cover.
+    velocity_scale: fraction of the vendor maximum joint speed allowed.
+    limit_margin_rad: joint limits are kept this far inside the model's range [rad].
+    solver: back end, see solver.SOLVERS ("osqp" by default).
+    eps: OSQP absolute and relative tolerance (1e-4 is 1.5x fewer iterations but leaves errors of
+        0.1-0.4 rad/s along the QP's low-curvature directions in the flatten phase; 1e-5: < 0.06).
+    warm_start: start each solve from the previous solution.
+    max_base_speed [m/s] / max_base_rate [rad/s]: box bounds on the base twist (the default
+        OSQP path keeps the rate bounds only; the joint bounds bound the base's speed).
+    """
+
+    dt_s: float = 0.01
+    base_weight: float = 1e-4
+    limit_gain: float = 0.5
+    velocity_scale: float = 0.4
+    limit_margin_rad: float = 0.005
+    solver: str = "osqp"
+    eps: float = 1e-5
+    warm_start: bool = True
+    max_base_speed: float = 1.0
+    max_base_rate: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (0 < self.dt_s <= 0.05) or not (0 < self.limit_gain <= 1) or not (0 < self.velocity_scale <= 1):
+            raise ModelError("QpSettings: need 0 < dt_s <= 0.05 s, 0 < limit_gain <= 1, 0 < velocity_scale <= 1")
+        if self.solver not in SOLVERS:
+            raise ModelError(f"unknown QP solver {self.solver!r}; valid choices: {', '.join(SOLVERS)}")
+
+
+def rotation_error(current: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector [rad] taking rotation matrix current to target (exact, via quaternions)."""
+    qc, qt, dq = np.empty(4), np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(qc, np.ascontiguousarray(current).reshape(-1))
+    mujoco.mju_mat2Quat(qt, np.ascontiguousarray(target).reshape(-1))
+    mujoco.mju_subQuat(dq, qt, qc)  # body-frame error of qt relative to qc
+    return current @ dq
+
+
+class WholeBodyQp:
+    """The balance QP's kinematic NAO: configuration, Jacobians, problem assembly, OSQP solve, integration."""
+
+    def __init__(self, model: mujoco.MjModel, settings: QpSettings = QpSettings()) -> None:
+        self.model, self.settings = model, settings
+        self.data = mujoco.MjData(model)
+        self.nv = model.nv
+        root = model.body("torso").id
+        if model.body_jntnum[root] != 1 or model.jnt_type[model.body_jntadr[root]] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ModelError("the QP needs the NAO's torso to carry one free joint")
+        self.torso = root
+        self.base_dof = int(model.jnt_dofadr[model.body_jntadr[root]])
+        jid = [model.joint(n).id for n in NAO_JOINTS]
+        self.qadr = np.array([model.jnt_qposadr[j] for j in jid])
+        self.dof = np.array([model.jnt_dofadr[j] for j in jid])
+        lim = joint_limits(model)
+        vmax = velocity_limits(model)
+        m = settings.limit_margin_rad
+        self.qmin = np.array([lim[n][0] for n in NAO_JOINTS]) + m
+        self.qmax = np.array([lim[n][1] for n in NAO_JOINTS]) - m
+        self.vmax = np.array([vmax[n] for n in NAO_JOINTS]) * settings.velocity_scale
+        self._hyp = (NAO_JOINTS.index("LHipYawPitch"), NAO_JOINTS.index("RHipYawPitch"))
+        self._jp, self._jr = np.zeros((3, self.nv)), np.zeros((3, self.nv))
+        self._last: np.ndarray | None = None
+        bounded = np.sort(np.concatenate([self.dof, self.base_dof + np.arange(3, 6)]))
+        self._osqp = OsqpBackend(settings.eps, bounded=bounded)
+
+    # --- configuration -------------------------------------------------------------------
+    def set_qpos(self, qpos: np.ndarray) -> None:
+        """Set the model's configuration (33 values) and recompute kinematics."""
+        self.data.qpos[:] = qpos
+        self.forward()
+
+    def forward(self) -> None:
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    @property
+    def joints(self) -> np.ndarray:
+        """Joint angles in NAO_JOINTS order (the stable pose Theta_S) [rad]."""
+        return self.data.qpos[self.qadr].copy()
+
+    def com(self) -> np.ndarray:
+        return self.data.subtree_com[self.torso].copy()
+
+    def com_jacobian(self) -> np.ndarray:
+        """(3, nv) Jacobian of the whole-body CoM."""
+        jac = np.zeros((3, self.nv))
+        mujoco.mj_jacSubtreeCom(self.model, self.data, jac, self.torso)
+        return jac
+
+    def site_jacobian(self, site: int) -> np.ndarray:
+        """(6, nv): linear then angular (world frame) velocity of a site."""
+        mujoco.mj_jacSite(self.model, self.data, self._jp, self._jr, site)
+        return np.vstack([self._jp, self._jr])
+
+    def body_rotation_jacobian(self, body: int) -> np.ndarray:
+        mujoco.mj_jacBody(self.model, self.data, self._jp, self._jr, body)
+        return self._jr.copy()
+
+    # --- problem -------------------------------------------------------------------------
+    def target_rates(self, targets: np.ndarray, gain: float) -> np.ndarray:
+        """theta_dot_T = gain (Theta_T - Theta_S) / dt, targets clipped to the limits, rates to vmax."""
+        goal = np.clip(targets, self.qmin, self.qmax)
+        return np.clip(gain * (goal - self.joints) / self.settings.dt_s, -self.vmax, self.vmax)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds on v: base speed caps, joint speed limits and a velocity damper toward the position limits."""
+        s, q = self.settings, self.joints
+        lb, ub = np.full(self.nv, -s.max_base_speed), np.full(self.nv, s.max_base_speed)
+        b = self.base_dof
+        lb[b + 3:b + 6], ub[b + 3:b + 6] = -s.max_base_rate, s.max_base_rate
+        lo = np.maximum(-self.vmax, s.limit_gain * (self.qmin - q) / s.dt_s)
+        hi = np.minimum(self.vmax, s.limit_gain * (self.qmax - q) / s.dt_s)
+        lb[self.dof], ub[self.dof] = np.minimum(lo, self.vmax), np.maximum(hi, -self.vmax)
+        return lb, ub
+
+    def coupling(self) -> Equality:
+        """RHipYawPitch rate = LHipYawPitch rate (one motor), with drift correction."""
+        row = np.zeros((1, self.nv))
+        li, ri = self._hyp
+        row[0, self.dof[li]], row[0, self.dof[ri]] = -1.0, 1.0
+        q = self.joints
+        return Equality(row, np.array([(q[li] - q[ri]) / self.settings.dt_s]))
+
+    def build(
+        self,
+        joint_rates: np.ndarray,
+        equalities: list[Equality] = (),
+        inequalities: list[Inequality] = (),
+        tasks: list[Task] = (),
+        joint_weights: np.ndarray | None = None,
+    ) -> Problem:
+        """Assemble eq. 34-36: min 1/2||theta_dot - theta_dot_T||^2 (+ tasks) s.t. equalities, inequalities, bounds."""
+        w = np.full(self.nv, self.settings.base_weight)
+        w[self.dof] = 1.0 if joint_weights is None else joint_weights
+        vdes = np.zeros(self.nv)
+        vdes[self.dof] = joint_rates
+        P = np.diag(w)
+        q = -w * vdes
+        for t in tasks:
+            P += t.weight * t.jacobian.T @ t.jacobian
+            q -= t.weight * t.jacobian.T @ t.velocity
+        eqs = [self.coupling(), *equalities]
+        A = np.vstack([e.A for e in eqs])
+        b = np.concatenate([e.b for e in eqs])
+        G = np.vstack([i.G for i in inequalities]) if inequalities else None
+        h = np.concatenate([i.h for i in inequalities]) if inequalities else None
+        lb, ub = self.bounds()
+        return Problem(P, q, G, h, A, b, lb, ub)
+
+    def solve(self, problem: Problem, solver: str | None = None, warm: bool | None = None) -> Solution:
+        """Solve (OSQP on the equality-reduced problem by default), warm-started from the last solution.
+
+        Raises:
+            SolverError: no solution or a non-finite one; carries the Problem.
+        """
+        solver = solver or self.settings.solver
+        warm = self.settings.warm_start if warm is None else warm
+        init = self._last if (warm and self._last is not None) else None
+        if solver == "osqp":
+            v, status, elapsed = timed(self._osqp.solve, problem, init)
+        else:
+            v, status, elapsed = timed(solve_qpsolvers, problem, solver, init, self.settings.eps)
+        self._last = v.copy()
+        return Solution(v, status, elapsed)
+
+    def integrate(self, v: np.ndarray) -> None:
+        """Advance the model's configuration by v over one period (mj_integratePos) and update kinematics."""
+        mujoco.mj_integratePos(self.model, self.data.qpos, v, self.settings.dt_s)
+        self.forward()

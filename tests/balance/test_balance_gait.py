@@ -1,0 +1,123 @@
+"""Footstep planning, ZMP preview control and the support-mode state machine (kinematic, no physics)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.balance_control.controller import BalanceController
+from services.balance_control.footsteps import Footstep, FootstepSettings, WalkCommand, plan_footsteps, wrap
+from services.balance_control.preview import PreviewSettings, preview_com
+from services.balance_control.support import Mode, polygon_from_points
+from services.balance_control.transitions import mode_from_contacts
+from shared.errors import ModelError
+
+LEFT, RIGHT = Footstep("left", 0.0, 0.05, 0.0), Footstep("right", 0.0, -0.05, 0.0)
+
+
+@pytest.mark.parametrize("cmd", [(0.3, 0.0, 0.0), (0.0, -0.1, 0.0), (0.0, 0.0, 1.2), (0.12, 0.05, -0.6)])
+def test_footsteps_alternate_respect_step_limits_and_end_at_the_commanded_displacement(cmd) -> None:
+    s = FootstepSettings()
+    steps = plan_footsteps(LEFT, RIGHT, WalkCommand(*cmd), s)
+    assert all(a.side != b.side for a, b in zip(steps, steps[1:]))
+    feet = {"left": LEFT, "right": RIGHT}
+    for st in steps:
+        prev = feet[st.side]
+        c, sn = math.cos(prev.yaw), math.sin(prev.yaw)
+        dx, dy = st.x - prev.x, st.y - prev.y
+        fwd, side = c * dx + sn * dy, -sn * dx + c * dy
+        assert abs(fwd) <= 2 * s.max_step_x_m + 1e-9 and abs(wrap(st.yaw - prev.yaw)) <= 2 * s.max_step_yaw_rad + 1e-9
+        assert abs(side) <= 2 * s.max_step_y_m + s.stance_width_m + 1e-9
+        feet[st.side] = st
+        other = feet["right" if st.side == "left" else "left"]
+        ys = np.array([-math.sin(other.yaw), math.cos(other.yaw)]) * (1 if st.side == "left" else -1)
+        assert (np.array([st.x - other.x, st.y - other.y]) @ ys) >= s.min_width_m - 1e-9, "feet crossed"
+    mid = np.array([(feet["left"].x + feet["right"].x) / 2, (feet["left"].y + feet["right"].y) / 2])
+    np.testing.assert_allclose(mid, cmd[:2], atol=1e-4)  # min-width pushes leave < 0.1 mm
+    assert wrap(feet["left"].yaw - cmd[2]) == pytest.approx(0, abs=1e-9)
+    assert wrap(feet["right"].yaw - cmd[2]) == pytest.approx(0, abs=1e-9)
+
+
+def test_footstep_planner_rejects_commands_beyond_its_limits() -> None:
+    with pytest.raises(ModelError, match="walk command"):
+        plan_footsteps(LEFT, RIGHT, WalkCommand(5.0, 0.0, 0.0))
+    with pytest.raises(ModelError, match="walk command"):
+        plan_footsteps(LEFT, RIGHT, WalkCommand(float("nan"), 0.0, 0.0))
+    assert plan_footsteps(LEFT, RIGHT, WalkCommand(0.0, 0.0, 0.0)) == []
+
+
+def test_preview_controlled_com_makes_the_cart_table_zmp_follow_a_step_reference() -> None:
+    """Kajita's preview control: the ZMP of the CoM trajectory tracks a stepping reference closely."""
+    ref = np.zeros((400, 2))
+    ref[100:200, 1], ref[200:300, 1] = 0.05, -0.05
+    traj = preview_com(ref, np.zeros(2), PreviewSettings(dt_s=0.01, com_height_m=0.26))
+    err = np.abs(traj.zmp - ref)[:, 1]
+    settled = np.concatenate([np.arange(120, 190), np.arange(220, 290), np.arange(320, 400)])
+    assert err[settled].max() < 0.005
+    # the CoM swings less than the ZMP and anticipates the reference (moves before it steps)
+    assert np.abs(traj.position[:, 1]).max() < 0.05 and abs(traj.position[95, 1]) > 1e-3
+
+
+def test_gait_zmp_stays_inside_the_stance_sole_in_every_single_support_period() -> None:
+    ctrl = BalanceController()
+    ctrl.reset()
+    ctrl.step(None, "double", WalkCommand(0.1, 0.0, 0.3))
+    gait, d = ctrl.gait, ctrl.qp.data
+    half = ctrl.model.geom_size[ctrl.feet.sole["left"], :2]
+    placed = {s: (ctrl.feet.pose(d, s).position[0], ctrl.feet.pose(d, s).position[1], ctrl.feet.pose(d, s).yaw)
+              for s in ("left", "right")}
+    sides = gait.swing_side
+    segments = [k for k in range(gait.length) if sides[k] is not None and (k == 0 or sides[k - 1] is None)]
+    assert len(segments) == len(gait.steps)
+    checked = 0
+    for k0, step in zip(segments, gait.steps):
+        stance = "right" if step.side == "left" else "left"
+        x, y, yaw = placed[stance]
+        rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        centre = np.array([x, y]) + rot @ ctrl.feet.sole_offset(stance)
+        sole = polygon_from_points(np.array([centre + rot @ (half * np.array(c))
+                                             for c in ((1, 1), (1, -1), (-1, -1), (-1, 1))]))
+        k = k0
+        while k < gait.length and sides[k] == step.side:
+            margin = sole.distance_inside(gait.zmp[k])
+            assert margin > 0.01, f"period {k}: ZMP only {margin:.4f} m inside the {stance} sole"
+            k, checked = k + 1, checked + 1
+        placed[step.side] = (step.x, step.y, step.yaw)
+    assert checked == sum(s is not None for s in sides)
+
+
+@pytest.mark.parametrize("left, right, current, expected", [
+    (True, True, Mode.LEFT, Mode.DOUBLE), (True, False, Mode.DOUBLE, Mode.LEFT),
+    (False, True, Mode.DOUBLE, Mode.RIGHT), (False, False, Mode.RIGHT, Mode.RIGHT),
+])
+def test_fsr_contacts_select_the_mode_as_in_seed_1_table_2(left, right, current, expected) -> None:
+    assert mode_from_contacts(left, right, current) == expected
+
+
+def test_state_machine_lifts_only_after_the_com_is_over_the_support_foot_and_lands_flat() -> None:
+    ctrl = BalanceController()
+    phases, margins, tilts = [], [], []
+    for k in range(900):
+        out = ctrl.step(None, "right" if k < 500 else "double")
+        phases.append(out.diagnostics.phase)
+        single = ctrl.feet.polygon(ctrl.qp.data, ("right",))
+        margins.append(single.distance_inside(out.diagnostics.com_world))
+        tilts.append(math.acos(min(1.0, ctrl.qp.data.site_xmat[ctrl.feet.site["left"]][8])))
+    order = list(dict.fromkeys(phases))
+    assert order == ["shift", "lift", "single", "flatten", "lower", "double"], order
+    lift = phases.index("lift")
+    settle = int(round(ctrl.settings.transitions.settle_s / ctrl.settings.dt_s))
+    assert min(margins[lift - settle:lift]) >= ctrl.settings.transitions.margin_single_m - 1e-9
+    lower = [t for t, p in zip(tilts, phases) if p == "lower"]
+    assert max(lower) < ctrl.settings.transitions.flat_tol_rad
+    # FSR contacts drive the same machine: (1, 0) stands on the left foot
+    ctrl2 = BalanceController()
+    seen = []
+    for _ in range(400):
+        out = ctrl2.step(None, "double", contacts=(True, False))
+        seen.append(out.diagnostics.phase)
+        if out.diagnostics.phase == "single":
+            break
+    assert list(dict.fromkeys(seen)) == ["shift", "lift", "single"] and out.diagnostics.mode == "left"

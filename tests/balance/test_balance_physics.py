@@ -1,0 +1,164 @@
+"""The balance controller in MuJoCo physics: it keeps the NAO up where the raw targets topple it, holds
+its feet, stands on one leg, and walks (no base teleporting: the simulator only takes joint commands)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from balance_sim import SIDES, Period, feet_frame, run, stand_with
+from services.balance_control.footsteps import WalkCommand
+from services.balance_control.transitions import TransitionSettings
+from services.simulation.support import signed_distance_inside
+
+MARGIN_DOUBLE = TransitionSettings().margin_double_m
+MARGIN_SINGLE = TransitionSettings().margin_single_m
+
+
+def ramp(t: float, seconds: float = 0.5) -> float:
+    return min(1.0, t / seconds)
+
+
+# Leg targets that topple the robot when sent directly (checked in the test itself). "active":
+# the CoM polygon inequality is what stops the motion (the CoM ends on the shrunk polygon's edge);
+# otherwise the fixed flat feet (roll) or the quasi-static CoM speed cap (the hip bend, which
+# topples the robot dynamically when sent at servo speed) keep it up.
+TOPPLING = {
+    "ankles_pitch_back": (lambda t: stand_with(LAnklePitch=-0.6 * ramp(t), RAnklePitch=-0.6 * ramp(t)), True),
+    "ankles_pitch_forward": (lambda t: stand_with(LAnklePitch=0.5 * ramp(t), RAnklePitch=0.5 * ramp(t)), True),
+    "hips_back_arms_up": (lambda t: stand_with(LHipPitch=0.6 * ramp(t), RHipPitch=0.6 * ramp(t),
+                                               LShoulderPitch=1.0 * ramp(t)), False),
+    "ankles_roll": (lambda t: stand_with(LAnkleRoll=0.35 * ramp(t), RAnkleRoll=0.35 * ramp(t)), False),
+}
+
+
+@pytest.mark.parametrize("name", list(TOPPLING))
+def test_qp_keeps_com_inside_support_polygon_on_targets_that_topple_the_robot(name: str) -> None:
+    targets, active = TOPPLING[name]
+    direct, _, _ = run(4.0, targets, bypass=True)
+    assert direct[-1].snap.fallen, f"{name}: the targets sent directly should topple the robot"
+
+    periods, _, _ = run(4.0, targets)
+    assert not any(p.snap.fallen for p in periods), f"{name}: fell at t = {periods[-1].t:.2f} s"
+    assert len(periods) == 400
+    qp_margin = np.array([p.out.diagnostics.com_margin_m for p in periods])
+    physical = np.array([signed_distance_inside(p.snap.support_polygon_world, p.snap.com_world) for p in periods])
+    assert qp_margin.min() >= MARGIN_DOUBLE - 1e-3, f"QP model's CoM left the shrunk polygon: {qp_margin.min():.4f} m"
+    assert physical.min() >= 0.005, f"physical CoM came within {physical.min():.4f} m of the polygon edge"
+    if active:  # the inequality did the work: without it the CoM would have crossed the edge
+        assert qp_margin.min() <= MARGIN_DOUBLE + 3e-3, f"constraint never active (min margin {qp_margin.min():.4f} m)"
+
+
+def arm_torso_wave(t: float) -> dict[str, float]:
+    """Arms, head and a torso bow (hip pitch), plus a hip roll / knee wave that would move a foot."""
+    w = 2 * math.pi * 0.5 * t
+    return stand_with(
+        HeadYaw=0.6 * math.sin(w), LShoulderPitch=-1.2 * (1 - math.cos(w)) / 2, RShoulderPitch=-0.8 * math.sin(w),
+        LShoulderRoll=0.5 * (1 - math.cos(w)) / 2, RElbowRoll=0.6 * math.sin(w),
+        LHipPitch=-0.3 * (1 - math.cos(w)) / 2, RHipPitch=-0.3 * (1 - math.cos(w)) / 2,
+        LHipRoll=0.2 * (1 - math.cos(w)) / 2, RKneePitch=0.3 * (1 - math.cos(w)) / 2,
+    )
+
+
+def max_drift_mm(periods: list[Period], start: int) -> dict[str, float]:
+    return {s: 1e3 * max(float(np.linalg.norm(p.feet[s] - periods[start].feet[s])) for p in periods[start:])
+            for s in SIDES}
+
+
+def test_feet_stay_put_within_1_mm_in_double_support_under_arm_and_torso_motion() -> None:
+    direct, _, _ = run(4.0, arm_torso_wave, bypass=True)
+    assert max(max_drift_mm(direct, 10).values()) > 5.0, "the wave sent directly should move a foot"
+
+    periods, _, _ = run(4.0, arm_torso_wave)
+    assert len(periods) == 400 and not periods[-1].snap.fallen
+    drift = max_drift_mm(periods, 10)  # from 0.1 s on: the contacts settle in the first periods
+    assert max(drift.values()) <= 1.0, f"foot drift {drift} mm"
+    assert all(p.snap.contact_left and p.snap.contact_right for p in periods[10:])
+    for s in SIDES:
+        assert max(p.tilt[s] for p in periods[10:]) < 0.01, f"{s} sole tilted off the floor"
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_one_leg_stand_is_held_5_s_in_physics_and_both_transitions_keep_balance(side: str) -> None:
+    free = "right" if side == "left" else "left"
+    hold_s = 5.0
+    t_single: list[float] = []
+
+    def mode(t: float) -> str:
+        return side if not t_single or t - t_single[0] < hold_s else "double"
+
+    def until(p: Period) -> bool:
+        if not t_single and p.out.diagnostics.phase == "single":
+            t_single.append(p.t)
+        return bool(t_single) and p.out.diagnostics.phase == "double"
+
+    periods, _, _ = run(12.0, mode=mode, until=until)
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    assert t_single and t_single[0] < 3.0, "never reached single support"
+    phases = [p.out.diagnostics.phase for p in periods]
+    order = list(dict.fromkeys(phases))
+    assert order == ["shift", "lift", "single", "flatten", "lower", "double"], order
+    contact = {s: np.array([getattr(p.snap, f"contact_{s}") for p in periods]) for s in SIDES}
+
+    # double -> single: the CoM goes over the support foot with both feet fixed, then the foot lifts
+    shift = [p for p in periods if p.out.diagnostics.phase == "shift"]
+    assert max(max_drift_mm(shift, 0).values()) <= 1.0
+    assert all(p.snap.contact_left and p.snap.contact_right for p in shift[5:])
+    lift0 = phases.index("lift")
+    stance_poly = periods[lift0].snap.support_polygon_world
+    assert signed_distance_inside(stance_poly, periods[lift0].out.diagnostics.com_world) > 0
+
+    # the 5 s stand: only the support foot touches, the free foot stays clear, the CoM over the foot
+    held = [p for p in periods if t_single[0] <= p.t < t_single[0] + hold_s]
+    assert len(held) >= 499
+    i0 = periods.index(held[0])
+    assert contact[side][i0:i0 + len(held)].all() and not contact[free][i0:i0 + len(held)].any()
+    assert min(p.feet[free][2] for p in held) > 0.005
+    inside = [signed_distance_inside(p.snap.support_polygon_world, p.snap.com_world) for p in held]
+    assert min(inside) > 0.003, f"physical CoM {min(inside):.4f} m inside the stance foot"
+    assert max_drift_mm(held, 0)[side] <= 2.0
+
+    # single -> double: the free foot is set parallel to the ground, then lowered onto it. The QP
+    # model's foot is flat within flat_tol_rad (0.02); the physical one sways with the body on the
+    # compliant stance leg by up to ~0.05 rad (measured), hence the 0.06 rad bound.
+    touch = next(i for i in range(phases.index("lower"), len(periods)) if contact[free][i])
+    assert periods[touch].tilt[free] < 0.06, f"free foot touched down tilted {periods[touch].tilt[free]:.3f} rad"
+    flatten = [p.tilt[free] for p in periods if p.out.diagnostics.phase == "lower"]
+    assert max(flatten) < 0.08, f"free foot tilted {max(flatten):.3f} rad while being lowered"
+    assert contact[side][-1] and contact[free][-1]
+
+
+WALKS = {
+    "forward": WalkCommand(0.1, 0.0, 0.0),
+    "sideways": WalkCommand(0.0, 0.08, 0.0),
+    "turn": WalkCommand(0.0, 0.0, 0.5),
+}
+
+
+@pytest.mark.parametrize("name", list(WALKS))
+def test_walk_ends_within_tolerance_of_the_commanded_displacement_without_falling(name: str) -> None:
+    """Tolerance: 15 mm + 10 % of the distance, 0.03 rad + 10 % of the turn. Footsteps are placed
+    by the QP's kinematic model, open loop; the position servos' compliance lands each physical
+    step 1-4 mm short of it (measured), about 5 % of the distance walked."""
+    cmd = WALKS[name]
+
+    def until(p: Period) -> bool:
+        return p.t > 1.0 and p.out.diagnostics.phase == "double"
+
+    periods, _, _ = run(10.0, walk=cmd, until=until)
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    assert periods[-1].out.diagnostics.phase == "double", "walk did not return to double support"
+    # really stepped: each foot left the floor (lost its FSR contact) at least once
+    for s in SIDES:
+        assert not all(getattr(p.snap, f"contact_{s}") for p in periods), f"{s} foot never lifted"
+    start = run(0.01)[0][0]
+    (p0, yaw0), (p1, yaw1) = feet_frame(start), feet_frame(periods[-1])
+    c, s_ = math.cos(yaw0), math.sin(yaw0)
+    moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
+    turned = math.atan2(math.sin(yaw1 - yaw0), math.cos(yaw1 - yaw0))
+    goal = np.array([cmd.dx_m, cmd.dy_m])
+    err = float(np.linalg.norm(moved - goal))
+    assert err <= 0.015 + 0.1 * float(np.linalg.norm(goal)), f"moved {moved.round(4)} for {goal}"
+    assert abs(turned - cmd.dtheta_rad) <= 0.03 + 0.1 * abs(cmd.dtheta_rad), f"turned {turned:.3f} rad"

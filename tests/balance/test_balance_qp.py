@@ -1,0 +1,144 @@
+"""The whole-body balance QP (seed 2 eqs. 34-36 with a floating base): kinematics, constraints, back ends, failure path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.balance_control.controller import BalanceController, BalanceSettings
+from services.balance_control.qp import Problem, QpSettings, WholeBodyQp
+from services.balance_control.solver import SOLVERS
+from services.balance_control.support import polygon_from_points
+from services.balance_control.transitions import TransitionSettings
+from shared.errors import SolverError
+from shared.robots.nao import NAO_JOINTS, joint_limits, stand_pose
+
+
+def controller_problem(targets: dict[str, float], periods: int = 1) -> tuple[BalanceController, Problem]:
+    """A controller stepped `periods` times toward targets; returns it and the last Problem it built."""
+    ctrl = BalanceController()
+    for _ in range(periods):
+        ctrl.step(targets, "double")
+    return ctrl, ctrl.last_problem
+
+
+def test_com_and_foot_jacobians_predict_the_motion_integrate_makes() -> None:
+    """J v dt matches the finite change of CoM and sole position after mj_integratePos (base twist included)."""
+    ctrl = BalanceController()
+    ctrl.reset()
+    qp = ctrl.qp
+    rng = np.random.default_rng(3)
+    v = rng.normal(scale=0.2, size=qp.nv)
+    site = ctrl.feet.site["left"]
+    com0, foot0 = qp.com(), qp.data.site_xpos[site].copy()
+    jcom, jfoot = qp.com_jacobian(), qp.site_jacobian(site)
+    h = 1e-3
+    qpos = qp.data.qpos.copy()
+    qp.settings = QpSettings(dt_s=h)
+    qp.integrate(v)
+    np.testing.assert_allclose(qp.com() - com0, jcom @ v * h, atol=1e-6)
+    np.testing.assert_allclose(qp.data.site_xpos[site] - foot0, jfoot[:3] @ v * h, atol=1e-6)
+    qp.set_qpos(qpos)
+
+
+def test_without_active_constraints_the_qp_returns_the_target_rates() -> None:
+    """A small arm target: the arm joints' rates equal theta_dot_T = gain (Theta_T - Theta_S) / dt."""
+    st = stand_pose()
+    targets = {**st, "LElbowRoll": st["LElbowRoll"] - 0.01, "RShoulderPitch": st["RShoulderPitch"] + 0.01}
+    ctrl = BalanceController()
+    out = ctrl.step(targets, "double")
+    idx = [list(out.names).index(n) for n in ("LElbowRoll", "RShoulderPitch")]
+    expected = ctrl.settings.target_gain * np.array([-0.01, 0.01]) / ctrl.settings.dt_s
+    np.testing.assert_allclose(out.velocities[idx], expected, rtol=1e-3)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_every_back_end_satisfies_feet_polygon_and_limit_constraints_on_a_pushing_target(solver: str) -> None:
+    """Ankles pitched back push the CoM forward onto the shrunk polygon's edge; each solution meets every row."""
+    st = stand_pose()
+    targets = {**st, "LAnklePitch": st["LAnklePitch"] - 0.6, "RAnklePitch": st["RAnklePitch"] - 0.6}
+    ctrl, problem = controller_problem(targets, periods=320)
+    qp = WholeBodyQp(ctrl.model, QpSettings(solver=solver))
+    v = qp.solve(problem).v
+    assert np.abs(problem.A @ v - problem.b).max() < 1e-6
+    slack = problem.G @ v - problem.h
+    assert slack.max() < 1e-4
+    assert slack[4:12].max() > -1e-3, "a CoM polygon row should be active (the target pushes past the edge)"
+    joints = qp.dof
+    assert (v[joints] - problem.ub[joints]).max() < 1e-4 and (problem.lb[joints] - v[joints]).max() < 1e-4
+    exact = WholeBodyQp(ctrl.model, QpSettings(solver="daqp")).solve(problem).v
+
+    def cost(x: np.ndarray) -> float:
+        return 0.5 * x @ problem.P @ x + problem.q @ x
+
+    assert cost(v) <= cost(exact) + 1e-3 * max(1.0, abs(cost(exact)))
+
+
+def test_stable_pose_stays_inside_the_joint_limits_for_targets_beyond_them() -> None:
+    lim = joint_limits()
+    targets = {n: (hi + 1.0 if i % 2 else lo - 1.0) for i, (n, (lo, hi)) in enumerate(lim.items())
+               if not n.endswith("Hand") and "Hip" not in n and "Knee" not in n and "Ankle" not in n}
+    ctrl, _ = controller_problem(targets, periods=150)
+    q = ctrl.stable_pose
+    lo = np.array([lim[n][0] for n in NAO_JOINTS])
+    hi = np.array([lim[n][1] for n in NAO_JOINTS])
+    assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+    moved = [n for n in targets if abs(q[NAO_JOINTS.index(n)] - stand_pose()[n]) > 0.2]
+    assert len(moved) >= len(targets) // 2, "the arms should have gone most of the way to their limits"
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_an_infeasible_problem_raises_solver_error_carrying_the_problem(solver: str) -> None:
+    ctrl, problem = controller_problem({}, periods=1)
+    row = problem.G[0:1]
+    # G v <= -1 and -G v <= -1 cannot both hold
+    bad = Problem(problem.P, problem.q, np.vstack([problem.G, row, -row]),
+                  np.concatenate([problem.h, [-1.0, -1.0]]), problem.A, problem.b, problem.lb, problem.ub)
+    qp = WholeBodyQp(ctrl.model, QpSettings(solver=solver))
+    with pytest.raises(SolverError) as info:
+        qp.solve(bad)
+    assert info.value.problem is bad
+    assert "no solution" in str(info.value)
+
+
+def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() -> None:
+    """A single-support margin wider than half the foot makes the shift infeasible once the CoM is over the foot."""
+    settings = BalanceSettings(transitions=TransitionSettings(margin_single_m=0.06))
+    ctrl = BalanceController(settings)
+    prev, held_at = None, None
+    for k in range(300):
+        out = ctrl.step({"LShoulderPitch": 0.5}, "left")
+        if out.diagnostics.held:
+            held_at = k
+            assert np.array_equal(out.stable, prev), "a failed period must hold the last stable pose"
+            assert np.all(out.velocities == 0)
+            break
+        prev = out.stable
+    assert held_at is not None, "the shift should become infeasible"
+    assert isinstance(ctrl.last_error, SolverError) and isinstance(ctrl.last_error.problem, Problem)
+    assert "infeasible" in out.diagnostics.error and out.diagnostics.qp_status == "failed"
+    for _ in range(20):
+        out = ctrl.step({"LShoulderPitch": 0.5}, "left")
+        assert out.diagnostics.held and np.array_equal(out.stable, prev)
+    out = ctrl.step({"LShoulderPitch": 0.5}, "double")
+    assert not out.diagnostics.held and out.diagnostics.phase == "double"
+    assert not np.array_equal(out.stable, prev)
+
+
+def test_shrunk_polygon_distance_is_signed_and_moves_each_edge_in_by_the_margin() -> None:
+    square = polygon_from_points(np.array([[0, 0], [0.1, 0], [0.1, 0.1], [0, 0.1]], dtype=float))
+    assert square.distance_inside(np.array([0.05, 0.05])) == pytest.approx(0.05)
+    assert square.distance_inside(np.array([0.13, 0.05])) == pytest.approx(-0.03)
+    assert square.shrunk(0.02).distance_inside(np.array([0.05, 0.05])) == pytest.approx(0.03)
+    assert square.shrunk(0.02).distance_inside(np.array([0.01, 0.05])) == pytest.approx(-0.01)
+
+
+def test_inequality_rows_of_the_controller_bound_the_com_speed_toward_the_edge() -> None:
+    """The polygon rows allow the CoM to approach an edge at distance / polygon_time_s at most."""
+    ctrl, problem = controller_problem({}, periods=1)
+    poly = ctrl.feet.polygon(ctrl.qp.data, ("left", "right")).shrunk(TransitionSettings().margin_double_m)
+    com = ctrl.qp.com()
+    dist = poly.offsets - poly.normals @ com[:2]
+    rows = problem.G[4:4 + len(dist)]  # after the 4 CoM-speed rows
+    np.testing.assert_allclose(rows, poly.normals @ ctrl.qp.com_jacobian()[:2], atol=1e-12)
+    np.testing.assert_allclose(problem.h[4:4 + len(dist)], dist / ctrl.settings.polygon_time_s, atol=1e-12)
