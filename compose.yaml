@@ -74,6 +74,16 @@ services:
     command: ["python", "-m", "services.evaluation"]
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "evaluation"]}
 
+  simulation-nao:
+    <<: *control
+    command: ["python", "-m", "services.simulation", "--robot", "nao"]
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "simulation-nao"]}
+
+  simulation-jaco2:
+    <<: *control
+    command: ["python", "-m", "services.simulation", "--robot", "jaco2"]
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "simulation-jaco2"]}
+
 networks:
   control: {}
   training: {}

@@ -175,7 +175,7 @@ class Node:
         self._stop = threading.Event()
         self._closers: list[Callable[[], None]] = []
         self._deliveries: list[_Delivery] = []
-        self._token = session.liveliness().declare_token(self.keys.service_token(contract.name, settings.instance))
+        self._token: zenoh.LivelinessToken | None = None  # declared by ready(), once every handler exists
         health_key, schema_key = self.keys.service_health(contract.name), self.keys.service_schema(contract.name)
         self._declare_query(health_key, lambda q: json_reply(q, self.health().model_dump(mode="json"), health_key))
         self._declare_query(schema_key, lambda q: json_reply(q, contract.schema(), schema_key))
@@ -276,7 +276,11 @@ class Node:
 
     # -- life -----------------------------------------------------------------------------------
     def ready(self) -> None:
+        """Declare the liveliness token: the service is listed only once its subscriptions and requests exist,
+        so a client that waits for the token can send a request at once."""
         self.status = "ok"
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(self.keys.service_token(self.contract.name, self.settings.instance))
         log.info("%s up on %s (root %r)", self.source, self.settings.router, self.settings.root)
 
     @property
@@ -303,7 +307,9 @@ class Node:
                 close()
             except zenoh.ZError as exc:  # already closed by the session going away
                 log.debug("close: %s", exc)
-        self._token.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
 
     def __enter__(self) -> "Node":
         return self

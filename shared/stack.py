@@ -28,6 +28,8 @@ STACK: tuple[Launch, ...] = (
     Launch("capture-replay", "services.capture_replay", "control"),
     Launch("motion-mapping", "services.motion_mapping", "control"),
     Launch("evaluation", "services.evaluation", "control"),
+    Launch("simulation-nao", "services.simulation", "control", ("--robot", "nao")),
+    Launch("simulation-jaco2", "services.simulation", "control", ("--robot", "jaco2")),
 )
 
 

@@ -1,1 +1,1 @@
-"""The simulation service's core: MuJoCo physics of the NAO and the Jaco2, command safety, pacing, rendering."""
+"""The simulation service: MuJoCo physics of the NAO and the Jaco2, command safety, pacing, rendering; one instance per robot."""

@@ -97,8 +97,7 @@ class SimLoop:
 
     def tick(self) -> RobotSnapshot:
         """Wait for the next period's start as the mode says, step one period, return the state."""
-        if self.settings.mode is PacingMode.REALTIME:
-            self._wait()
+        self.pace()
         return self.advance(1)
 
     def run(
@@ -126,7 +125,12 @@ class SimLoop:
         """Forget the real-time schedule (after a reset or a pause): the next tick runs at once."""
         self._deadline = None
 
-    def _wait(self) -> None:
+    def pace(self) -> None:
+        """In realtime mode, sleep until the next period may start (counting late starts and
+        resyncs); in fast and lockstep mode return at once. ``tick`` is ``pace`` + ``advance``; a
+        caller that does work between the two (a service draining its inputs) calls them apart."""
+        if self.settings.mode is not PacingMode.REALTIME:
+            return
         wall_period = self.settings.period_s / self.settings.speed
         now = self._clock()
         if self._deadline is None:

@@ -89,6 +89,46 @@ def write_png(path: str | Path, frame: np.ndarray) -> Path:
     return path
 
 
+class VideoSink:
+    """Where rendered frames go: an MP4 (H.264 via imageio-ffmpeg) or a folder of PNG frames.
+
+    Args:
+        path: ``*.mp4`` for a video; anything else is a folder that receives ``frame_00000.png``, ...
+        fps: frames per second of the video [Hz] (ignored for PNG frames).
+
+    Raises:
+        MimicError: the file or folder cannot be created (names the path and why).
+    """
+
+    def __init__(self, path: str | Path, fps: float) -> None:
+        self.path = Path(path)
+        self.as_video = self.path.suffix.lower() == ".mp4"
+        self.frames = 0
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.as_video:
+                self._writer = imageio.get_writer(self.path, "ffmpeg", fps=fps, macro_block_size=1)
+            else:
+                self.path.mkdir(parents=True, exist_ok=True)
+                self._writer = None
+        except OSError as err:
+            raise MimicError(f"cannot write frames to {self.path}: {err}") from err
+
+    def add(self, frame: np.ndarray) -> None:
+        """Append one RGB frame."""
+        if self._writer is not None:
+            self._writer.append_data(frame)
+        else:
+            write_png(self.path / f"frame_{self.frames:05d}.png", frame)
+        self.frames += 1
+
+    def close(self) -> None:
+        """Finish the video (safe to call twice)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
 def record(
     sim: Simulator,
     path: str | Path,
@@ -112,25 +152,15 @@ def record(
     Returns:
         The video file or the frame folder.
     """
-    path = Path(path)
     frames = max(1, int(round(duration_s * fps)))
-    as_video = path.suffix.lower() == ".mp4"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not as_video:
-        path.mkdir(parents=True, exist_ok=True)
     with OffscreenRenderer(sim.model, settings) as renderer:
-        writer = imageio.get_writer(path, "ffmpeg", fps=fps, macro_block_size=1) if as_video else None
+        sink = VideoSink(path, fps)
         try:
-            for i in range(frames):
+            for _ in range(frames):
                 if control is not None:
                     control(sim)
                 sim.step(1.0 / fps)
-                frame = renderer.render(sim.data)
-                if writer is not None:
-                    writer.append_data(frame)
-                else:
-                    write_png(path / f"frame_{i:05d}.png", frame)
+                sink.add(renderer.render(sim.data))
         finally:
-            if writer is not None:
-                writer.close()
-    return path
+            sink.close()
+    return sink.path

@@ -58,6 +58,7 @@ class RobotSpec:
         sole_geoms: (left, right) foot sole geoms whose floor contacts span the support polygon.
         contact_threshold_n: total FSR force [N] above which a foot counts as loaded.
         fall: fall criterion, None for a fixed-base robot.
+        camera: the scene camera videos use unless told otherwise (None: MuJoCo's free camera).
     """
 
     name: str
@@ -78,6 +79,7 @@ class RobotSpec:
     sole_geoms: tuple[str, ...] = ()
     contact_threshold_n: float = 2.0
     fall: FallCriterion | None = None
+    camera: str | None = None
 
 
 NAO_LINK_BODIES: tuple[str, ...] = (
@@ -117,6 +119,7 @@ def _nao_spec() -> RobotSpec:
         sole_geoms=("l_sole", "r_sole"),
         contact_threshold_n=2.0,
         fall=FallCriterion(),
+        camera="track",
     )
 
 
@@ -164,6 +167,7 @@ def _jaco2_spec() -> RobotSpec:
         root_body="base",
         floating=False,
         link_bodies=JACO2_LINK_BODIES,
+        camera="front",
     )
 
 

@@ -94,6 +94,7 @@ class CommandGate:
             raise ValueError(f"accel_time_s must be > 0 [s], got {accel_time_s}")
         self.watchdog_s = float(watchdog_s)
         self.amax = self.vmax / float(accel_time_s)
+        self._two_amax = 2.0 * self.amax
         self._index = {name: i for i, name in enumerate(self.names)}
         self.aliases = dict(aliases or {})
         for follower, leader in self.aliases.items():
@@ -157,13 +158,20 @@ class CommandGate:
             self.counters.watchdog_trips += self._commanded
         desired = self._held(now_s + dt_s)
         remaining = desired - self.setpoint
+        if not remaining.any() and not self.rate.any():
+            return self.setpoint  # at rest on the target: nothing to ramp (the common case, standing)
+        # np.minimum/np.maximum rather than np.clip: same result, a fraction of the per-call cost
+        # on these 6-25 element vectors, and this runs once per physics step.
+        dv = self.amax * dt_s
         # Speed cap: vmax, and the speed from which amax still stops on the target.
-        cap = np.minimum(self.vmax, np.sqrt(2.0 * self.amax * np.abs(remaining)))
-        rate = np.clip(np.clip(remaining / dt_s, -cap, cap), self.rate - self.amax * dt_s, self.rate + self.amax * dt_s)
+        distance = np.abs(remaining)
+        cap = np.minimum(self.vmax, np.sqrt(self._two_amax * distance))
+        rate = np.minimum(np.maximum(remaining / dt_s, -cap), cap)
+        rate = np.minimum(np.maximum(rate, self.rate - dv), self.rate + dv)
         new = self.setpoint + rate * dt_s
         # A step that would pass the target (the discrete stop) lands on it instead.
-        land = (np.abs(remaining) <= self.vmax * dt_s) & (np.abs(remaining) <= np.abs(rate) * dt_s + 1e-15)
-        new = np.clip(np.where(land, desired, new), self.lower, self.upper)
+        land = (distance <= self.vmax * dt_s) & (distance <= np.abs(rate) * dt_s + 1e-15)
+        new = np.minimum(np.maximum(np.where(land, desired, new), self.lower), self.upper)
         self.rate = (new - self.setpoint) / dt_s
         self.setpoint = new
         return self.setpoint
@@ -171,7 +179,7 @@ class CommandGate:
     def _held(self, t_s: float) -> np.ndarray:
         if not self._velocity.any():
             return self._target.copy()
-        return np.clip(self._target + self._velocity * (t_s - self._command_s), self.lower, self.upper)
+        return np.minimum(np.maximum(self._target + self._velocity * (t_s - self._command_s), self.lower), self.upper)
 
     def _check(self, names, positions, velocities) -> Verdict | None:
         names = tuple(names)

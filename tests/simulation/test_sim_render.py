@@ -67,3 +67,20 @@ def test_unknown_camera_is_refused_with_the_valid_ones(tmp_path: Path) -> None:
         else:
             raise SystemExit("no error")
     """)
+
+
+def test_render_robots_script_writes_a_video_and_a_still_of_the_moving_jaco2(tmp_path: Path) -> None:
+    """scripts/render_robots.py (the documented video command) writes an MP4 with one frame per
+    1/fps of the requested time and a PNG still beside it; the arm moves between first and last frame."""
+    out = tmp_path / "jaco2.mp4"
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    done = subprocess.run([sys.executable, "scripts/render_robots.py", "--robot", "jaco2", "--seconds", "0.8", "--fps", "10",
+                           "--width", "96", "--height", "72", "--out", str(out)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    reader = imageio.get_reader(out, "ffmpeg")
+    frames = [frame for frame in reader]
+    reader.close()
+    assert len(frames) == 8 and frames[0].shape == (72, 96, 3)
+    assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).max() > 30
+    assert imageio.imread(out.with_suffix(".png")).shape == (72, 96, 3)
