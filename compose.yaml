@@ -84,6 +84,14 @@ services:
     command: ["python", "-m", "services.simulation", "--robot", "jaco2"]
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "simulation-jaco2"]}
 
+  balance-control:
+    <<: *control
+    command: ["python", "-m", "services.balance_control"]
+    environment:
+      <<: *control-env
+      MIMIC_BYPASS: ${MIMIC_BYPASS:-false}
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "balance-control"]}
+
 networks:
   control: {}
   training: {}

@@ -30,6 +30,7 @@ STACK: tuple[Launch, ...] = (
     Launch("evaluation", "services.evaluation", "control"),
     Launch("simulation-nao", "services.simulation", "control", ("--robot", "nao")),
     Launch("simulation-jaco2", "services.simulation", "control", ("--robot", "jaco2")),
+    Launch("balance-control", "services.balance_control", "control"),
 )
 
 

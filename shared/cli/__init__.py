@@ -6,10 +6,10 @@ import argparse
 import logging
 import sys
 
-from shared.cli import record, replay, status, up
+from shared.cli import imitate, record, replay, status, up
 from shared.router import DEFAULT_ENDPOINT
 
-COMMANDS = {"up": up, "replay": replay, "record": record, "status": status}
+COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "imitate": imitate}
 
 
 def bus_options(parser: argparse.ArgumentParser) -> None:

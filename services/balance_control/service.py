@@ -1,0 +1,283 @@
+"""balance-control on the bus: NAO targets, mode, walk and state in; stable joint commands out at the control rate.
+
+Timing. The loop runs on a grid of 1 / rate_hz [s] slots (the controller's period dt). With
+``event_driven`` (default) new targets are answered at once with the next slot's step instead of
+at that slot, so the targets -> command hop costs one controller step, not up to a period. A step
+is never more than one period ahead of its slot and the grid keeps its pace, so the control rate
+is rate_hz on average and the gait's footstep and ZMP timing (counted in periods) hold; only the
+steps' spacing varies (between dt / 4 and 2 dt).
+
+Holding. Targets older than ``stale_s`` by receive time (not by their stamps: hosts' clocks may
+differ) are stale: the controller's targets become its current stable pose Θ_S, so the robot
+stops where it is and keeps balancing; fresh targets resume imitation. A SolverError is held by
+the controller itself (the last stable pose, velocities zero); the service counts it, reports it
+as last_error (status degraded until a solve succeeds again) and keeps publishing.
+
+Origin stamps. A command's origin_stamp_s is that of the newest targets the controller has taken
+in (the frame it answers), so capture -> command latency is the command's stamp minus that origin;
+before any targets it is the command's own stamp.
+
+Bypass (``--bypass``): the baseline of issue 5 item 6. The newest targets go out as they are
+(the simulator's safety gate clamps them), republished at the control rate while fresh and held
+(the last targets repeated) when stale; mode and walk commands are counted and ignored.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from services.balance_control.contract import CONTRACT, Settings
+from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState
+from services.balance_control.footsteps import WalkCommand
+from shared.bus import Node
+from shared.errors import MimicError
+from shared.messages import JointTargets, LocomotionCommand, RobotState, SupportMode
+from shared.robots.nao import NAO_JOINTS
+from shared.service import service_node
+
+log = logging.getLogger("mimic.balance-control")
+_REQUIRED_STATE_JOINTS = frozenset(NAO_JOINTS) - {"RHipYawPitch"}  # the mimic joint may be left out
+_STATE_MAX_AGE_S = 0.1
+"""A state older than this is not passed to the controller as the measurement [s]."""
+_DETAIL_EVERY = 25
+"""Refresh the health detail every this many steps."""
+
+
+class BalanceControl:
+    """Input slots filled by the node's delivery threads; one control loop (``run``) owns the controller."""
+
+    def __init__(self, node: Node, settings: Settings) -> None:
+        self.node, self.settings = node, settings
+        self.period_s = 1.0 / settings.rate_hz
+        self.controller = None if settings.bypass else BalanceController(BalanceSettings(dt_s=self.period_s))
+        self.command = node.publisher("nao/command")
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._targets: tuple[float, JointTargets] | None = None
+        self._targets_new = False
+        self._state: tuple[float, RobotState] | None = None
+        self._mode = "double"
+        self._walk: list[LocomotionCommand] = []
+        self._started = time.monotonic()
+        self._reinit_after: float | None = None  # monotonic time from which a state may re-initialise
+        self._origin: float | None = None
+        self._holding = False
+        self.steps = 0
+        self.solver_failures = 0
+        self._failing = 0  # failed periods in a row
+        self.stale_holds = 0
+        self.walks_received = 0
+        self.walks_ignored = 0
+        self.walks_clipped = 0
+        self.resets = 0
+        self._solve_ms: deque[float] = deque(maxlen=1000)
+        self._step_ms: deque[float] = deque(maxlen=1000)
+        self._answer_ms: deque[float] = deque(maxlen=1000)  # targets received -> command sent [ms]
+        self._last_diag: dict[str, Any] = {}
+
+    # -- inputs (delivery threads) ----------------------------------------------------------
+    def on_targets(self, message: JointTargets) -> None:
+        with self._lock:
+            self._targets = (time.monotonic(), message)
+            self._targets_new = True
+        self._wake.set()
+
+    def on_mode(self, message: SupportMode) -> None:
+        with self._lock:
+            self._mode = message.mode
+
+    def on_walk(self, message: LocomotionCommand) -> None:
+        with self._lock:
+            self.walks_received += 1
+            if self.settings.bypass:
+                self.walks_ignored += 1
+                return
+            self._walk.append(message)
+
+    def on_state(self, message: RobotState) -> None:
+        key = self.node.keys.topic("nao/state")
+        if message.robot != "nao":
+            self.node.reject(key, f"state of robot {message.robot!r}; balance-control controls the nao")
+            return
+        missing = sorted(_REQUIRED_STATE_JOINTS - set(message.names))
+        if missing:
+            self.node.reject(key, f"state lacks joint(s) {missing}; the controller needs every NAO joint")
+            return
+        if message.base is None:
+            self.node.reject(key, "state has no base pose; the controller needs the torso pose to start from")
+            return
+        with self._lock:
+            self._state = (time.monotonic(), message)
+
+    def reset(self, body: dict) -> dict:
+        """The ``reset`` request: forget inputs, pause commands, re-initialise from the next state."""
+        with self._lock:
+            self._reinit_after = time.monotonic() + self.settings.reset_settle_s
+            self._targets, self._targets_new, self._mode, self._walk = None, False, "double", []
+            self._origin, self._holding = None, False
+            self.resets += 1
+        log.info("reset: commands paused until a state %.2f s from now", self.settings.reset_settle_s)
+        return {"reset": True, "settle_s": self.settings.reset_settle_s}
+
+    # -- the loop ---------------------------------------------------------------------------
+    def run(self) -> None:
+        """Tick until the node stops (see the module docstring for the timing rules)."""
+        period = self.period_s
+        slot = time.monotonic()  # the next slot of the control grid
+        last_step = -np.inf
+        while not self.node.stopping:
+            now = time.monotonic()
+            if now < slot:
+                woke = self._wake.wait(slot - now)
+                self._wake.clear()
+                now = time.monotonic()
+                if now < slot:
+                    # answer new targets now with the next slot's step, unless that slot is already one period
+                    # ahead (the previous slot was taken early too): steps never run ahead of the grid by more
+                    if not (woke and self.settings.event_driven and now >= slot - period):
+                        continue
+                    if now - last_step < period / 4:
+                        time.sleep(last_step + period / 4 - now)
+                        now = time.monotonic()
+            self.tick()
+            last_step = now
+            slot = slot + period if now - slot < period else now + period  # over a period late: restart the grid
+
+    def tick(self) -> None:
+        """One control period: read the input slots, step the controller (or pass through), publish."""
+        now = time.monotonic()
+        with self._lock:
+            targets, new, state, mode = self._targets, self._targets_new, self._state, self._mode
+            walks, self._walk = self._walk, []
+            self._targets_new = False
+            reinit_after = self._reinit_after
+        if reinit_after is not None:
+            if state is None or state[0] < reinit_after:
+                return  # paused after a reset until the robot's post-reset state is in
+            with self._lock:
+                self._reinit_after = None
+            if self.controller is not None:
+                self.controller.initialized = False
+        if state is None and self.controller is not None and not self.controller.initialized:
+            if now - self._started < self.settings.state_wait_s:
+                return  # wait for the robot to say where it is
+        fresh = targets is not None and now - targets[0] <= self.settings.stale_s
+        if targets is not None and not fresh and not self._holding:
+            self.stale_holds += 1
+            log.info("targets stale (%.0f ms old): holding", 1e3 * (now - targets[0]))
+        self._holding = targets is not None and not fresh
+        if self.controller is None:
+            self._bypass(targets)
+        else:
+            answer = targets is not None and fresh and new
+            self._balance(targets[1] if answer else None, targets[0] if answer else now, mode, walks, state, now)
+        self.steps += 1
+        if self.steps % _DETAIL_EVERY == 1:
+            self._publish_detail()
+
+    def _bypass(self, targets: tuple[float, JointTargets] | None) -> None:
+        if targets is None:
+            return  # nothing to pass on yet: the simulator's watchdog holds its pose
+        t = targets[1]
+        self.command.send(origin_stamp_s=t.header.origin_stamp_s, robot="nao", names=t.names, positions=t.positions)
+
+    def _balance(self, targets: JointTargets | None, received: float, mode: str, walks: list[LocomotionCommand],
+                 state: tuple[float, RobotState] | None, now: float) -> None:
+        controller = self.controller
+        wanted: dict[str, float] | None = None
+        if targets is not None:
+            wanted = targets.as_dict()
+            self._origin = targets.header.origin_stamp_s
+        elif self._holding:
+            wanted = dict(zip(NAO_JOINTS, controller.stable_pose.tolist()))
+        walk = None
+        if walks:  # displacements that queued up within one period are walked as one
+            walk = self._within_limits(WalkCommand(sum(w.dx_m for w in walks), sum(w.dy_m for w in walks),
+                                                   sum(w.dtheta_rad for w in walks)))
+        measured = None
+        if state is not None and (now - state[0] <= _STATE_MAX_AGE_S or not controller.initialized):
+            s = state[1]
+            measured = MeasuredState(dict(zip(s.names, s.positions)), np.asarray(s.base.position), np.asarray(s.base.quaternion))
+        started = time.perf_counter()
+        try:
+            out = controller.step(wanted, mode, walk, measured)
+        except MimicError as exc:
+            controller.pending = None  # a walk the planner refuses must not be retried every period
+            self.node.error(f"controller step failed: {type(exc).__name__}: {exc}")
+            return
+        self._step_ms.append(1e3 * (time.perf_counter() - started))
+        diag = out.diagnostics
+        if diag.held:
+            self.solver_failures += 1
+            self._failing += 1
+            if self._failing == 1:  # once per streak: a failing QP fails every period
+                self.node.error(f"SolverError, holding the last stable pose: {diag.error}")
+        else:
+            self._solve_ms.append(1e3 * diag.solve_time_s)
+            if self._failing:
+                log.warning("balance QP solved again after %d failed periods", self._failing)
+                self._failing = 0
+            if self.node.status == "degraded":
+                self.node.status = "ok"  # recovered; last_error keeps the failure
+        self._last_diag = {"phase": diag.phase, "mode": diag.mode, "com_margin_m": diag.com_margin_m,
+                           "measured_com_margin_m": diag.measured_com_margin_m, "qp_status": diag.qp_status, "held": diag.held}
+        self.command.send(origin_stamp_s=self._origin, robot="nao", names=out.names,
+                          positions=tuple(out.positions.tolist()), velocities=tuple(out.velocities.tolist()))
+        if targets is not None:
+            self._answer_ms.append(1e3 * (time.monotonic() - received))
+
+    def _within_limits(self, walk: WalkCommand) -> WalkCommand:
+        """The walk scaled down (direction kept) to the footstep planner's largest command, counted when it was."""
+        limits = np.asarray(self.controller.settings.gait.footsteps.max_command, dtype=float)
+        v = np.asarray(walk, dtype=float)
+        worst = float(np.max(np.abs(v) / limits))
+        if worst <= 1.0:
+            return walk
+        self.walks_clipped += 1
+        log.warning("walk command %s beyond the planner's limits ±%s: scaled by %.2f", tuple(v.round(3)), tuple(limits), 1 / worst)
+        return WalkCommand(*(v / worst).tolist())
+
+    def _publish_detail(self) -> None:
+        def pct(values: deque[float], q: float) -> float | None:
+            return float(np.percentile(np.asarray(values), q)) if values else None
+
+        self.node.detail = {
+            "bypass": self.settings.bypass,
+            "rate_hz": self.settings.rate_hz,
+            "steps": self.steps,
+            "holding": self._holding,
+            "stale_holds": self.stale_holds,
+            "solver_failures": self.solver_failures,
+            "solver_failing_now": self._failing,
+            "walks_received": self.walks_received,
+            "walks_ignored": self.walks_ignored,
+            "walks_clipped": self.walks_clipped,
+            "resets": self.resets,
+            "paused_for_reset": self._reinit_after is not None,
+            "solve_ms_p50": pct(self._solve_ms, 50),
+            "solve_ms_p99": pct(self._solve_ms, 99),
+            "step_ms_p50": pct(self._step_ms, 50),
+            "step_ms_p99": pct(self._step_ms, 99),
+            "answer_ms_p50": pct(self._answer_ms, 50),
+            "answer_ms_p99": pct(self._answer_ms, 99),
+            **self._last_diag,
+        }
+
+
+def main(settings: Settings) -> None:
+    with service_node(CONTRACT, settings) as node:
+        service = BalanceControl(node, settings)
+        node.subscribe("nao/state", service.on_state)
+        node.subscribe("nao/mode", service.on_mode)
+        node.subscribe("nao/walk", service.on_walk)
+        node.subscribe("nao/targets", service.on_targets)
+        node.request("reset", service.reset)
+        service._publish_detail()
+        node.ready()
+        service.run()

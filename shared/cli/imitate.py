@@ -1,0 +1,296 @@
+"""Imitate clips end to end (capture -> mapping -> balance -> simulation -> evaluation) and write a run folder per clip.
+
+Uses the stack at --router when every service it needs is running there (``mimic up``); otherwise
+starts its own (router on a free port + capture-replay, motion-mapping, balance-control,
+simulation-nao, evaluation) and stops it at the end. For each clip: the balance controller and the
+simulator are reset to the standing pose, every run topic is recorded to ``<out>/<clip>/run.mcap``,
+the clip is replayed, and once it has ended (plus --tail-s) the report is built from the log
+(services/evaluation/report): tables, Table 1, figures, video, summary.json, report.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import queue
+import threading
+import time
+from pathlib import Path
+
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("MUJOCO_GL", "osmesa")  # before anything imports mujoco: the video renders offscreen
+
+import numpy as np  # noqa: E402
+import zenoh  # noqa: E402
+
+from shared import codec  # noqa: E402
+from shared.cli.busclient import open_client, request  # noqa: E402
+from shared.errors import DecodeError, MimicError  # noqa: E402
+from shared.keys import Keys  # noqa: E402
+from shared.launcher import Supervisor  # noqa: E402
+from shared.messages import ReplayStatus  # noqa: E402
+from shared.recording import RecordingWriter  # noqa: E402
+from shared.stack import STACK, Launch  # noqa: E402
+
+NEEDED = ("capture-replay", "motion-mapping", "balance-control", "simulation-nao", "evaluation")
+RECORDED = ("capture/skeleton", "capture/contacts", "capture/status", "nao/targets", "nao/mode", "nao/walk", "nao/command",
+            "nao/state", "nao/similarity")
+
+
+_COUNTERS = ("steps", "stale_holds", "solver_failures", "walks_received", "walks_ignored", "walks_clipped")
+"""balance-control health counters reported per clip (the service's are cumulative)."""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("clips", nargs="+", help="recording files or DeepMimic clip names (walk, kick, punch, dance_a, …)")
+    p.add_argument("--out", default=None, help="run folder (default runs/<time>[-bypass]); one sub-folder per clip")
+    p.add_argument("--bypass", action="store_true", help="baseline: balance QP bypassed, mapped targets sent directly")
+    p.add_argument("--own-stack", action="store_true", help="always start a private stack, even if one is running")
+    p.add_argument("--use-running", action="store_true", help="never start a stack: wait for the one at --router")
+    p.add_argument("--start", type=float, default=0.0, help="replay window start [s]")
+    p.add_argument("--stop", type=float, default=None, help="replay window end [s]")
+    p.add_argument("--passes", type=int, default=1, help="replay the window this many times back to back (looped)")
+    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (30 Hz clip at --speed 3.33 = 100 Hz frames)")
+    p.add_argument("--noise", action="store_true", help="Kinect noise model on (implied by any --noise-* value)")
+    p.add_argument("--noise-jitter-m", type=float, default=None, help="noise: jitter std [m] (default 0.006)")
+    p.add_argument("--noise-leap-rate", type=float, default=None, help="noise: leaping errors per frame (default 0.005)")
+    p.add_argument("--noise-dropout-rate", type=float, default=None, help="noise: drop-outs per joint and frame (default 0.001)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--settle-s", type=float, default=1.0, help="standing time after the reset, before the clip [s]")
+    p.add_argument("--tail-s", type=float, default=1.0, help="recording time after the clip's last frame [s]")
+    p.add_argument("--video", action=argparse.BooleanOptionalAction, default=True, help="render video.mp4 (default on)")
+    p.add_argument("--video-frames", type=int, default=150, help="at most this many video frames")
+    p.add_argument("--startup-timeout", type=float, default=90.0, help="wait this long for a private stack [s]")
+
+
+class Recorder:
+    """Writes every run topic to the current clip's MCAP (nothing between clips)."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self._lock = threading.Lock()
+        self._writer: RecordingWriter | None = None
+        self.skipped = 0
+        self.statuses: queue.Queue[ReplayStatus] = queue.Queue()
+        self.states = 0
+        self._subs = [session.declare_subscriber(keys.topic(t), lambda s, t=t: self._on(t, s)) for t in RECORDED]
+
+    def _on(self, topic: str, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        if topic == "capture/status":
+            try:
+                self.statuses.put(codec.decode(payload, ReplayStatus))
+            except DecodeError:
+                pass  # counted below when recording
+        if topic == "nao/state":
+            self.states += 1
+        with self._lock:
+            if self._writer is None:
+                return
+            try:
+                self._writer.write_raw(topic, payload, time.time())
+            except DecodeError:
+                self.skipped += 1
+
+    def begin(self, path: Path) -> None:
+        with self._lock:
+            self._writer = RecordingWriter(path)
+
+    def end(self) -> int:
+        with self._lock:
+            writer, self._writer = self._writer, None
+        if writer is None:
+            return 0
+        writer.close()
+        return writer.count
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self.end()
+
+
+def _alive(session: zenoh.Session, keys: Keys) -> set[str]:
+    names = set()
+    for reply in session.liveliness().get(f"{keys.root}/service/**", timeout=1.0):
+        if reply.ok:
+            parts = str(reply.ok.key_expr).split("/")
+            if len(parts) >= 3:
+                names.add(parts[2])
+    return names
+
+
+def _health(session: zenoh.Session, keys: Keys, service: str) -> dict:
+    for reply in session.get(keys.service_health(service), timeout=3.0):
+        if reply.ok:
+            return json.loads(reply.ok.payload.to_bytes())
+    return {}
+
+
+def _free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def start_stack(root: str, bypass: bool) -> Supervisor:
+    """A private router + the services imitation needs (balance-control with --bypass if asked)."""
+    sup = Supervisor(_free_endpoint(), root)
+    sup.add_router()
+    by_name = {launch.name: launch for launch in STACK}
+    for name in NEEDED:
+        launch = by_name.get(name)
+        if launch is None:
+            raise MimicError(f"the stack has no service {name!r} (shared/stack.py); services are: {', '.join(by_name)}")
+        if name == "balance-control" and bypass:
+            launch = Launch(launch.name, launch.module, launch.host, (*launch.args, "--bypass"))
+        sup.add(launch)
+    sup.start()
+    return sup
+
+
+def clip_path(clip: str) -> str:
+    """A file as an absolute path (the services may run elsewhere), anything else (a clip name) as given."""
+    return str(Path(clip).resolve()) if Path(clip).exists() else clip
+
+
+def clip_name(clip: str) -> str:
+    return Path(clip.removeprefix("deepmimic:")).stem or "clip"
+
+
+def replay_body(args: argparse.Namespace, clip: str) -> dict:
+    body: dict = {"path": clip_path(clip), "seed": args.seed,
+                  "timing": {"speed": args.speed, "start_s": args.start, "stop_s": args.stop, "loop": args.passes > 1}}
+    noise = {k: v for k, v in (("jitter_m", args.noise_jitter_m), ("leap_rate", args.noise_leap_rate),
+                               ("dropout_rate", args.noise_dropout_rate)) if v is not None}
+    if args.noise or noise:
+        body["noise"] = noise
+    return body
+
+
+def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argparse.Namespace, clip: str, folder: Path) -> dict:
+    """Reset, record, replay one clip, build its report; returns the summary."""
+    from services.evaluation.report.build import ReportSettings, write_report  # noqa: PLC0415 - heavy (matplotlib, mujoco)
+
+    folder.mkdir(parents=True, exist_ok=True)
+    request(session, keys, "balance-control", "reset", {})
+    request(session, keys, "simulation-nao", "reset", {}, timeout_s=30.0)
+    rec.begin(folder / "run.mcap")
+    time.sleep(args.settle_s)
+    before = _health(session, keys, "balance-control").get("detail", {})
+    while not rec.statuses.empty():
+        rec.statuses.get_nowait()
+    started = request(session, keys, "capture-replay", "replay", replay_body(args, clip), timeout_s=60.0)
+    print(f"{clip}: {started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz", flush=True)
+    window = min(args.stop if args.stop is not None else np.inf, started["duration_s"]) - args.start
+    period = (window + 1.0 / started["rate_hz"]) / args.speed  # one pass [s, wall]
+    begun = time.monotonic()
+    deadline = begun + args.passes * period + 60.0
+    state, stopping = None, args.passes > 1
+    while time.monotonic() < deadline:
+        if stopping and time.monotonic() - begun >= args.passes * period:
+            request(session, keys, "capture-replay", "stop", {})
+            stopping = False
+        try:
+            status = rec.statuses.get(timeout=1.0)
+        except queue.Empty:
+            continue
+        if status.replay_id == started["replay_id"] and status.state in ("finished", "stopped", "failed"):
+            state = status
+            break
+    if state is None:
+        raise MimicError(f"{clip}: the replay did not end within {deadline - begun:.0f} s")
+    if state.state != ("stopped" if args.passes > 1 else "finished"):
+        raise MimicError(f"{clip}: replay {state.state}: {state.detail}")
+    time.sleep(args.tail_s)
+    count = rec.end()
+    balance = _health(session, keys, "balance-control").get("detail", {})
+    report = write_report(folder / "run.mcap", folder, ReportSettings(video=args.video, video_frames=args.video_frames))
+    s = report.summary
+    s["messages_logged"], s["balance_control"] = count, balance
+    s["balance_control_this_clip"] = {k: balance[k] - before.get(k, 0) for k in _COUNTERS if isinstance(balance.get(k), int)}
+    (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+    return s
+
+
+def _line(name: str, s: dict) -> str:
+    def f(v) -> str:
+        return "–" if v is None else f"{v:.3f}"
+
+    lat = s["latency_ms"]["capture_to_command"]
+    return (f"{name:>10}: falls {s['falls']}, WBF D/S {f(s['wbf_mean']['D'])}/{f(s['wbf_mean']['S'])}, "
+            f"LLF D/S {f(s['llf_mean']['D'])}/{f(s['llf_mean']['S'])}, switches {s['mode_switches']} "
+            f"(false {s.get('false_mode_switches')}), capture->command p50/p99 {f(lat['p50'])}/{f(lat['p99'])} ms")
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = Keys(args.root)
+    out = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}{'-bypass' if args.bypass else ''}")
+    supervisor = None
+    router = args.router
+    try:
+        if args.use_running:
+            running = set(NEEDED)
+        elif not args.own_stack:
+            try:
+                with open_client(router) as probe:
+                    running = _alive(probe, keys)
+            except Exception:  # noqa: BLE001 - no router there: start our own
+                running = set()
+        if args.own_stack or not set(NEEDED) <= running:
+            supervisor = start_stack(keys.root, args.bypass)
+            router = supervisor.endpoint
+            print(f"started a private stack on {router}", flush=True)
+        with open_client(router) as session:
+            deadline = time.monotonic() + args.startup_timeout
+            while not set(NEEDED) <= _alive(session, keys):
+                if time.monotonic() > deadline:
+                    print(f"mimic imitate: services missing after {args.startup_timeout:.0f} s: "
+                          f"{sorted(set(NEEDED) - _alive(session, keys))}")
+                    return 1
+                time.sleep(0.5)
+            bypassed = _health(session, keys, "balance-control").get("detail", {}).get("bypass")
+            if bool(bypassed) != args.bypass:
+                print(f"mimic imitate: the running balance-control has bypass={bypassed}, asked for bypass={args.bypass}; "
+                      "use --own-stack or restart it")
+                return 2
+            rec = Recorder(session, keys)
+            summaries: dict[str, dict] = {}
+            try:
+                for clip in args.clips:
+                    name = clip_name(clip)
+                    try:
+                        summaries[name] = imitate_clip(session, keys, rec, args, clip, out / name)
+                    except MimicError as exc:
+                        rec.end()
+                        print(f"{clip}: failed: {exc}")
+                        continue
+                    if supervisor is not None:
+                        dead = [c.name for c in supervisor.children if c.proc is None or c.proc.poll() is not None]
+                        if dead:
+                            print(f"warning: {', '.join(dead)} exited during the run")
+            finally:
+                rec.close()
+        print(f"run folder {out}" + (" (QP bypassed)" if args.bypass else ""))
+        for name, s in summaries.items():
+            print(_line(name, s))
+        _write_batch(out, summaries, args)
+        return 0 if len(summaries) == len(args.clips) else 1
+    finally:
+        if supervisor is not None:
+            supervisor.stop()
+
+
+def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    batch = {"bypass": args.bypass, "clips": summaries, "noise": args.noise or any(
+        v is not None for v in (args.noise_jitter_m, args.noise_leap_rate, args.noise_dropout_rate))}
+    (out / "batch.json").write_text(json.dumps(batch, indent=2) + "\n")
+    lines = ["| clip | falls | WBF D | WBF S | LLF D | LLF S | switches (false) | capture→command p99 [ms] |", "|---|---|---|---|---|---|---|---|"]
+    for name, s in summaries.items():
+        cells = [s["wbf_mean"]["D"], s["wbf_mean"]["S"], s["llf_mean"]["D"], s["llf_mean"]["S"]]
+        p99 = s["latency_ms"]["capture_to_command"]["p99"]
+        lines.append(f"| {name} | {s['falls']} | " + " | ".join("–" if c is None else f"{c:.3f}" for c in cells)
+                     + f" | {s['mode_switches']} ({s.get('false_mode_switches')}) | {'–' if p99 is None else f'{p99:.2f}'} |")
+    (out / "batch.md").write_text("\n".join(lines) + "\n")

@@ -1,0 +1,286 @@
+"""balance-control contract: targets/mode/walk/state in -> nao/command at the control rate; stale -> hold;
+garbage rejected and counted; a SolverError holds and is reported; --bypass passes the targets through."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from services.balance_control.contract import CONTRACT, Settings
+from services.balance_control.service import BalanceControl
+from shared import codec
+from shared.errors import SolverError
+from shared.keys import Keys
+from shared.messages import Health, JointCommand, JointTargets, LocomotionCommand, RobotState, SupportMode
+from shared.robots.nao import ACTUATED_JOINTS, NAO_JOINTS, load_model, stand_pose
+
+from tests.conftest import query_json
+
+SERVICE = ("services.balance_control", "balance-control")
+STAND = stand_pose()
+
+
+def _stand_base() -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    model = load_model(scene=True)
+    qpos = model.key("stand").qpos
+    return tuple(qpos[:3].tolist()), tuple(qpos[3:7].tolist())
+
+
+BASE = _stand_base()
+
+
+def _state(q: dict[str, float] | None = None, robot: str = "nao") -> RobotState:
+    q = {**STAND, **(q or {})}
+    names = NAO_JOINTS if robot == "nao" else tuple(f"joint_{i}" for i in range(1, 7))
+    positions = tuple(q[n] for n in names) if robot == "nao" else (0.0,) * 6
+    return RobotState.build(robot=robot, sim_time_s=0.0, names=names, positions=positions, velocities=(0.0,) * len(names),
+                            base={"position": BASE[0], "quaternion": BASE[1]} if robot == "nao" else None)
+
+
+def _targets(i: int, q: dict[str, float], origin: float) -> bytes:
+    full = {**STAND, **q}
+    return codec.encode(JointTargets.build(origin_stamp_s=origin, frame_index=i, names=NAO_JOINTS,
+                                           positions=tuple(full[n] for n in NAO_JOINTS)))
+
+
+def _commands(collector) -> list[JointCommand]:
+    return [codec.decode(p, JointCommand) for _, p, _ in list(collector.samples)]
+
+
+def _joint(cmd: JointCommand, name: str) -> float:
+    return cmd.positions[cmd.names.index(name)]
+
+
+def _start(session, start_service, *args: str):
+    svc = start_service(*SERVICE, "--state-wait-s", "0", *args)
+    state = session.declare_publisher("mimic/nao/state")
+    state.put(codec.encode(_state()))
+    return svc, state
+
+
+def test_commands_flow_at_the_control_rate_for_every_actuated_joint(session, start_service, collect):
+    cmds = collect("mimic/nao/command")
+    svc, _ = _start(session, start_service)
+    time.sleep(0.5)
+    n0 = len(cmds.samples)
+    time.sleep(1.0)
+    rate = len(cmds.samples) - n0
+    assert rate >= 50, f"{rate} commands in 1 s; the contract says 100 Hz"
+    cmd = _commands(cmds)[-1]
+    assert cmd.robot == "nao" and cmd.names == ACTUATED_JOINTS
+    assert cmd.velocities is not None and np.all(np.isfinite(cmd.positions))
+    health = Health.model_validate(svc.health(session))
+    assert health.status == "ok" and health.detail["bypass"] is False
+    schema = query_json(session, "mimic/service/balance-control/schema")
+    assert [p["topic"] for p in schema["produces"]] == ["nao/command"]
+    assert {p["topic"] for p in schema["consumes"]} == {"nao/targets", "nao/mode", "nao/walk", "nao/state"}
+
+
+def test_a_command_answers_its_targets_with_their_origin_and_moves_toward_them(session, start_service, collect):
+    cmds = collect("mimic/nao/command")
+    _start(session, start_service)
+    pub = session.declare_publisher("mimic/nao/targets")
+    time.sleep(0.3)
+    origins = []
+    for i in range(30):  # 1 s of a raised left arm at 30 Hz
+        origins.append(time.time())
+        pub.put(_targets(i, {"LShoulderPitch": 0.3}, origins[-1]))
+        time.sleep(1 / 30)
+    time.sleep(0.05)
+    got = _commands(cmds)
+    answered = [c for c in got if c.header.origin_stamp_s in origins]
+    assert {c.header.origin_stamp_s for c in answered} >= set(origins[5:]), "commands must descend from the targets"
+    assert all(c.header.stamp_s >= c.header.origin_stamp_s for c in answered)
+    start, end = STAND["LShoulderPitch"], _joint(got[-1], "LShoulderPitch")
+    assert abs(end - 0.3) < 0.05 < abs(start - 0.3), (start, end)
+
+
+def test_targets_faster_than_the_control_rate_do_not_speed_up_the_control_grid(session, start_service, collect):
+    """Answering targets early takes the next slot's step: 200 Hz targets still give <= ~100 commands a second."""
+    cmds = collect("mimic/nao/command")
+    _start(session, start_service)
+    pub = session.declare_publisher("mimic/nao/targets")
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    i = 0
+    while time.monotonic() - t0 < 1.0:
+        pub.put(_targets(i, {"LShoulderPitch": 1.0 + 0.001 * i}, time.time()))
+        i += 1
+        time.sleep(0.005)
+    time.sleep(0.05)
+    stamps = np.array([c.header.stamp_s for c in _commands(cmds)])
+    window = stamps[(stamps >= stamps[-1] - 0.8)]
+    assert i > 120, f"the test needs targets faster than the control rate; sent {i} in 1 s"
+    assert len(window) <= 0.8 * 100 * 1.15, f"{len(window)} commands in 0.8 s: the control grid ran ahead"
+
+
+def test_stale_targets_hold_the_stable_pose_where_it_is(session, start_service, collect):
+    cmds = collect("mimic/nao/command")
+    svc, _ = _start(session, start_service)
+    pub = session.declare_publisher("mimic/nao/targets")
+    time.sleep(0.3)
+    far = -1.2  # far from the stand pose's ~1.4 rad: many periods of travel at the QP's velocity limits
+    pub.put(_targets(0, {"LShoulderPitch": far}, time.time()))
+    time.sleep(0.25)  # stale after 0.1 s
+    mark = len(cmds.samples)
+    time.sleep(0.6)
+    got = _commands(cmds)
+    held_at, later = _joint(got[mark], "LShoulderPitch"), _joint(got[-1], "LShoulderPitch")
+    assert abs(held_at - far) > 0.3, "the test needs the arm to be still on its way when the targets go stale"
+    assert abs(later - held_at) < 0.01, f"kept moving toward stale targets: {held_at} -> {later}"
+    health = svc.health(session)
+    assert health["detail"]["stale_holds"] >= 1 or health["detail"]["holding"]
+
+
+def test_garbage_wrong_schemas_and_foreign_states_are_rejected_and_counted(session, start_service, collect):
+    cmds = collect("mimic/nao/command")
+    svc, state = _start(session, start_service)
+    targets = session.declare_publisher("mimic/nao/targets")
+    mode = session.declare_publisher("mimic/nao/mode")
+    time.sleep(0.3)
+    bad = [(targets, b"\x93garbage"),
+           (targets, codec.encode(SupportMode.build(frame_index=0, mode="left", previous="double", changed=True))),
+           (mode, b"not msgpack at all"), (state, codec.encode(_state(robot="jaco2")))]
+    partial = _state().model_dump(mode="python")
+    keep = [i for i, n in enumerate(NAO_JOINTS) if n != "LKneePitch"]
+    partial.update(names=tuple(NAO_JOINTS[i] for i in keep), positions=tuple(partial["positions"][i] for i in keep),
+                   velocities=(0.0,) * len(keep))
+    bad.append((state, codec.encode(RobotState.model_validate(partial))))
+    for pub, payload in bad:
+        pub.put(payload)
+        time.sleep(0.05)  # one at a time: a burst may be dropped by the bus under load, which is not under test
+    time.sleep(0.5)
+    health = svc.health(session)
+    assert health["rejected"]["mimic/nao/targets"] == 2
+    assert health["rejected"]["mimic/nao/mode"] == 1
+    assert health["rejected"]["mimic/nao/state"] == 2
+    reasons = " ".join(health["last_rejections"])
+    assert "jaco2" in reasons and "LKneePitch" in reasons
+    n = len(cmds.samples)
+    time.sleep(0.3)
+    assert len(cmds.samples) > n + 10 and svc.proc.poll() is None
+
+
+def test_reset_pauses_commands_and_restarts_from_the_robots_next_state(session, start_service, collect):
+    cmds = collect("mimic/nao/command")
+    svc, state = _start(session, start_service, "--reset-settle-s", "0.3")
+    time.sleep(0.4)
+    assert abs(_joint(_commands(cmds)[-1], "LShoulderPitch") - STAND["LShoulderPitch"]) < 0.1
+    reply = query_json(session, "mimic/service/balance-control/reset", {})
+    assert reply["ok"], reply
+    mark = len(cmds.samples)
+    time.sleep(0.2)
+    assert len(cmds.samples) - mark <= 2, "commands must pause until the post-reset state"
+    time.sleep(0.3)
+    assert len(cmds.samples) - mark <= 2, "no state after the reset yet: still paused"
+    state.put(codec.encode(_state({"LShoulderPitch": 0.2, "RShoulderPitch": 0.9})))
+    time.sleep(0.3)
+    got = _commands(cmds)[mark:]
+    assert len(got) > 10
+    assert abs(_joint(got[-1], "LShoulderPitch") - 0.2) < 0.1 and abs(_joint(got[-1], "RShoulderPitch") - 0.9) < 0.1
+    assert svc.health(session)["detail"]["resets"] == 1
+
+
+def test_bypass_sends_the_targets_as_they_are_and_ignores_walking(session, start_service, collect):
+    cmds = collect("mimic/nao/command")
+    svc, _ = _start(session, start_service, "--bypass")
+    pub = session.declare_publisher("mimic/nao/targets")
+    walk = session.declare_publisher("mimic/nao/walk")
+    time.sleep(0.3)
+    assert len(cmds.samples) == 0, "bypass has nothing to send before the first targets"
+    origin = time.time()
+    pub.put(_targets(0, {"LShoulderPitch": -1.5, "LKneePitch": 2.0}, origin))
+    walk.put(codec.encode(LocomotionCommand.build(frame_index=0, dx_m=0.1, dy_m=0.0, dtheta_rad=0.0)))
+    time.sleep(0.3)
+    got = _commands(cmds)
+    assert len(got) >= 10  # republished at the control rate
+    first = got[0]
+    assert first.header.origin_stamp_s == origin and first.names == NAO_JOINTS
+    assert _joint(first, "LShoulderPitch") == -1.5 and _joint(first, "LKneePitch") == 2.0  # unclamped: the simulator clamps
+    assert first.velocities is None
+    health = svc.health(session)
+    assert health["detail"]["bypass"] is True and health["detail"]["walks_ignored"] == 1
+
+
+class _FakePublisher:
+    def __init__(self) -> None:
+        self.sent: list[dict] = []
+
+    def send(self, **fields) -> None:
+        self.sent.append(fields)
+
+
+class _FakeNode:
+    """The bits of a Node the service uses, recording what it publishes and reports."""
+
+    def __init__(self) -> None:
+        self.keys = Keys("mimic")
+        self.status = "ok"
+        self.errors: list[str] = []
+        self.rejected: list[tuple[str, str]] = []
+        self.detail: dict = {}
+        self.pub = _FakePublisher()
+
+    def publisher(self, topic: str) -> _FakePublisher:
+        assert CONTRACT.port(topic) in CONTRACT.produces
+        return self.pub
+
+    def error(self, what: str) -> None:
+        self.errors.append(what)
+        self.status = "degraded"
+
+    def reject(self, key: str, reason: str) -> None:
+        self.rejected.append((key, reason))
+
+
+def test_a_solver_failure_holds_the_last_stable_pose_counts_it_and_recovers():
+    node = _FakeNode()
+    service = BalanceControl(node, Settings(state_wait_s=0))
+    service.on_state(_state())
+    service.on_targets(JointTargets.build(frame_index=0, names=NAO_JOINTS,
+                                          positions=tuple({**STAND, "LShoulderPitch": 0.0}[n] for n in NAO_JOINTS)))
+    for _ in range(5):
+        service.tick()
+    before = np.array(node.pub.sent[-1]["positions"])
+    qp = service.controller.qp
+    real_solve = qp.solve
+
+    def failing(problem, *args, **kwargs):
+        raise SolverError("OSQP: primal infeasible (scripted)", problem)
+
+    qp.solve = failing
+    for _ in range(3):
+        service.tick()
+    held = [np.array(s["positions"]) for s in node.pub.sent[-3:]]
+    assert all(np.allclose(h, held[0], atol=1e-9) for h in held), "the stable pose must not move while the QP fails"
+    assert all(np.allclose(s["velocities"], 0.0) for s in node.pub.sent[-3:])
+    assert np.abs(held[0] - before).max() < 0.05
+    assert service.solver_failures == 3 and node.status == "degraded"
+    assert "primal infeasible" in node.errors[-1]
+    assert service.controller.last_error.problem is not None, "the SolverError carries the problem"
+    qp.solve = real_solve
+    service.tick()
+    assert node.status == "ok" and service.solver_failures == 3
+    assert not np.allclose(node.pub.sent[-1]["positions"], held[0], atol=1e-6), "imitation resumes after recovery"
+
+
+@pytest.mark.parametrize("field", ["rate_hz", "stale_s"])
+def test_settings_reject_nonsense(field):
+    with pytest.raises(ValueError):
+        Settings(**{field: -1.0})
+
+
+def test_a_walk_beyond_the_planners_limits_is_scaled_down_and_walked_not_retried_forever():
+    node = _FakeNode()
+    service = BalanceControl(node, Settings(state_wait_s=0))
+    service.on_state(_state())
+    service.tick()
+    for _ in range(3):  # 3 x 0.7 m forward + 0.4 m left queued within one period: beyond ±(1.0, 0.5) m
+        service.on_walk(LocomotionCommand.build(frame_index=0, dx_m=0.7, dy_m=0.4, dtheta_rad=0.0))
+    for _ in range(5):
+        service.tick()
+    assert service.walks_clipped == 1 and node.errors == [], node.errors
+    assert service.controller.gait is not None, "the scaled command is walked"
+    assert len(node.pub.sent) == 6

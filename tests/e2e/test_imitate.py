@@ -1,0 +1,55 @@
+"""`mimic imitate` end to end on one second of the DeepMimic walk: a private stack, a run folder that holds what it promises."""
+
+from __future__ import annotations
+
+import ctypes.util
+import json
+import os
+import subprocess
+import sys
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+from services.evaluation.report.figures import FIGURES
+from shared.recording import read_messages
+from tests.conftest import ROOT
+
+needs_osmesa = pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None,
+                                  reason="libOSMesa not found: `apt-get install -y libosmesa6` (scripts/test does); the video needs it")
+
+
+@needs_osmesa
+def test_one_command_imitates_a_clip_in_physics_and_writes_the_run_folder(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "shared.cli", "imitate", "walk", "--stop", "1.0", "--own-stack", "--out", str(out),
+           "--noise", "--video-frames", "8", "--settle-s", "0.5", "--tail-s", "0.5"]
+    proc = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "MUJOCO_GL": "osmesa"}, capture_output=True, text=True, timeout=150)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "walk: falls" in proc.stdout
+    folder = out / "walk"
+    s = json.loads((folder / "summary.json").read_text())
+    assert s["frames"] >= 25, s["frames"]  # 1 s at 30 Hz = 31 frames; a few may be lost to a loaded machine
+    assert s["falls"] == 0
+    lat = s["latency_ms"]
+    for hop in ("capture_to_targets", "targets_to_command", "capture_to_command", "capture_to_similarity"):
+        assert lat[hop]["count"] >= s["frames"] - 3 and 0 < lat[hop]["p50"] < 100, (hop, lat[hop])
+    # a state carries the newest command's origin at its 100 Hz tick: a frame answered twice within one tick is skipped
+    assert lat["capture_to_state"]["count"] >= 0.6 * s["frames"] and 0 < lat["capture_to_state"]["p50"] < 200
+    assert lat["capture_to_command"]["p50"] > lat["capture_to_targets"]["p50"]  # the command comes after its targets
+    sim = s["similarity"]
+    assert sim["source"] == "reports" and sim["all"]["frames"] >= s["frames"] - 3
+    assert 0.5 < sim["all"]["wbf_mean"] <= 1 and 0.5 < sim["all"]["llf_mean"] <= 1
+    assert s["balance_control"]["bypass"] is False and s["balance_control"]["resets"] >= 1
+    for name in [*FIGURES.values(), "report.md", "joint_errors.md", "joints.csv", "modes.csv", "video.mp4"]:
+        assert (folder / name).stat().st_size > 0, name
+    video = imageio.get_reader(folder / "video.mp4")
+    frame = video.get_data(0)
+    assert video.count_frames() == 8 and frame.shape == (240, 640, 3)
+    assert frame[:, :320].std() > 5 and frame[:, 320:].std() > 5  # robot and skeleton panels both drawn
+    sources = {m.message.header.source.split("/")[0] for m in read_messages(folder / "run.mcap", topics=["nao/command"])}
+    assert sources == {"balance-control"}
+    states = [m.message for m in read_messages(folder / "run.mcap", topics=["nao/state"])]
+    assert not any(st.fallen for st in states) and np.ptp([st.sim_time_s for st in states]) > 1.0
+    assert (out / "batch.md").read_text().count("| walk |") == 1

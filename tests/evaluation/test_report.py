@@ -1,0 +1,175 @@
+"""The run report on a scripted run log (tests/evaluation/report_synth.py): every number it prints is the script's."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from services.evaluation.joint_errors import KEY_JOINTS
+from services.evaluation.report.build import write_report
+from services.evaluation.report.figures import FIGURES
+from services.evaluation.report.margin import signed_margin
+from services.evaluation.report.summary import compare_summaries
+from shared.errors import RecordingError
+from tests.evaluation import report_synth as synth
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("report")
+    truth = synth.synth_run(folder / "run.mcap")
+    report = write_report(folder / "run.mcap", folder / "out")
+    return truth, report, folder / "out"
+
+
+def _rows(path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_every_promised_file_is_written_and_listed(run):
+    _, report, out = run
+    summary = json.loads((out / "summary.json").read_text())
+    for name in ["summary.json", "report.md", "similarity.csv", "joints.csv", "modes.csv", "com_margin.csv", "falls.csv",
+                 "latency.csv", "gaps.csv", "joint_errors.csv", "joint_errors.md", *FIGURES.values()]:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+        assert name in summary["files"], name
+
+
+def test_figures_are_real_images_with_something_drawn(run):
+    _, _, out = run
+    for name in FIGURES.values():
+        img = imread(out / name)
+        assert img.ndim == 3 and img.shape[0] > 150 and img.shape[1] > 400, (name, img.shape)
+        assert img[..., :3].std() > 0.05, f"{name} is (nearly) blank"
+
+
+def test_one_row_per_delivered_frame_and_the_lost_frames_are_counted_as_gaps(run):
+    truth, report, out = run
+    rows = _rows(out / "similarity.csv")
+    assert [int(r["frame_index"]) for r in rows] == truth.frames
+    gaps = {(r["topic"], r["source"]): int(r["missing"]) for r in _rows(out / "gaps.csv")}
+    assert gaps[("nao/targets", "motion-mapping/0")] == len(synth.DROPPED)
+    assert gaps[("capture/skeleton", "capture-replay/0")] == 0
+    assert report.summary["frames"] == synth.N - len(synth.DROPPED)
+
+
+def test_latency_per_hop_is_the_scripted_one(run):
+    _, report, _ = run
+    lat = report.summary["latency_ms"]
+    ms = {k: 1e3 * v for k, v in synth.LAT.items()}
+    assert lat["capture_to_targets"]["p50"] == pytest.approx(ms["targets"], abs=1e-3)
+    assert lat["capture_to_targets"]["max"] == pytest.approx(1e3 * synth.TARGET_OUTLIER[1], abs=1e-3)
+    # the first command and the first state descending from a frame count, not the repeats
+    assert lat["targets_to_command"]["p50"] == pytest.approx(ms["command"] - ms["targets"], abs=1e-3)
+    assert lat["capture_to_command"]["p99"] == pytest.approx(ms["command"], abs=1e-3)
+    assert lat["command_to_state"]["p50"] == pytest.approx(ms["state_early"] - ms["command"], abs=1e-3)
+    assert lat["capture_to_similarity"]["p50"] == pytest.approx(ms["similarity"], abs=1e-3)
+    n = synth.N - len(synth.DROPPED)
+    assert all(lat[h]["count"] == n for h in ("capture_to_command", "capture_to_state", "targets_to_command"))
+    assert all(lat[h]["method"] == "origin" for h in lat)
+
+
+def test_table1_gives_each_spike_as_the_maximum_with_the_phase_it_happened_in(run):
+    truth, report, out = run
+    rows = {r["joint"]: r for r in _rows(out / "joint_errors.csv")}
+    assert list(rows) == list(KEY_JOINTS)
+    kept = [f for f in truth.frames if synth.truth_phase(f) != "W"]
+    for joint in KEY_JOINTS:
+        row = rows[joint]
+        frame, spike = synth.SPIKES.get(joint, (None, 0.0))
+        if frame is not None and synth.truth_phase(frame) != "W":
+            assert float(row["max_rad"]) == pytest.approx(spike, rel=1e-6), joint
+            assert row["phase"] == synth.truth_phase(frame), (joint, row["phase"])
+            mean = (synth.OFFSET * (len(kept) - 1) + spike) / len(kept)
+        else:  # no spike, or one in walking (left out of Table 1)
+            assert float(row["max_rad"]) == pytest.approx(synth.OFFSET, rel=1e-6), joint
+            mean = synth.OFFSET
+        assert float(row["mean_rad"]) == pytest.approx(mean, rel=1e-6), joint
+    md = (out / "joint_errors.md").read_text()
+    assert "| LHipPitch | " in md and "(*)" in md and "(S)" in md and "(D)" in md
+
+
+def test_the_table_phase_marks_the_filter_hold_and_the_switch_until_the_robot_contacts_match(run):
+    truth, _, out = run
+    rows = _rows(out / "similarity.csv")
+    got = {int(r["frame_index"]): r["phase"] for r in rows}
+    assert got == {f: synth.truth_phase(f) for f in truth.frames}
+
+
+def test_similarity_per_phase_is_the_mean_of_the_scripted_reports(run):
+    truth, report, _ = run
+    sim = report.summary["similarity"]
+    assert sim["source"] == "reports"
+    phase_of = {"double": "D", "right": "S", "walking": "W"}
+    for p in ("D", "S", "W"):
+        frames = [f for f in truth.frames if phase_of[synth.scripted_mode(f)] == p]
+        assert sim[p]["frames"] == len(frames)
+        assert sim[p]["wbf_mean"] == pytest.approx(np.mean([truth.wbf[f] for f in frames]), abs=1e-9)
+        assert sim[p]["llf_min"] == pytest.approx(min(truth.llf[f] for f in frames), abs=1e-9)
+    assert report.summary["similarity_targets"]["D"]["wbf_mean"] == pytest.approx(0.99)
+
+
+def test_modes_falls_and_switches_come_out_as_scripted(run):
+    _, report, out = run
+    modes = _rows(out / "modes.csv")
+    assert [(m["mode"], int(m["first_frame"])) for m in modes] == [
+        ("double", 0), ("right", 110), ("double", 200), ("walking", 240), ("double", 280)]
+    assert modes[1]["reason"] == "scripted right"
+    s = report.summary
+    assert s["mode_switches"] == 4 and s["false_mode_switches"] == 0 and s["assessed"] == 3
+    falls = _rows(out / "falls.csv")
+    assert s["falls"] == 1 and len(falls) == 1
+    assert int(falls[0]["frame_index"]) == synth.FALL[0] and falls[0]["recovered"] == "1"
+    duration = (synth.FALL[1] + 1 - synth.FALL[0]) / synth.RATE_HZ
+    assert float(falls[0]["duration_s"]) == pytest.approx(duration, abs=0.03)
+
+
+def test_com_margin_is_the_signed_distance_to_the_support_polygon(run):
+    truth, _, out = run
+    rows = _rows(out / "com_margin.csv")
+    assert len(rows) == len(truth.states)
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]])
+    assert signed_margin((0.5, 0.2), square) == pytest.approx(0.2)
+    assert signed_margin((2.0, 0.5), square) == pytest.approx(-1.0)
+    assert signed_margin((0.5, 1.0), np.array([[0, 0], [1, 0]])) == pytest.approx(-1.0)  # one edge: outside
+    assert np.isnan(signed_margin((0, 0), np.zeros((0, 2))))
+    fallen = [r for r in rows if r["fallen"] == "1"]
+    assert fallen and all(r["margin_m"] == "" for r in fallen)  # no foot down: no margin
+
+
+def test_a_switch_the_persons_feet_do_not_back_up_is_false(tmp_path):
+    synth.synth_run(tmp_path / "run.mcap", human_contacts="always_down", similarity=False)
+    report = write_report(tmp_path / "run.mcap", tmp_path / "out")
+    s = report.summary
+    assert s["false_mode_switches"] == 1 and s["assessed"] == 3  # double -> right while both feet stay down
+    assert s["similarity"]["source"] == "computed"  # no reports in the log: computed from skeleton + state
+    wbf = np.array([float(r["wbf"]) for r in _rows(tmp_path / "out" / "similarity.csv")])
+    assert np.all(np.isfinite(wbf)) and np.all(np.abs(wbf) <= 1)
+    mapped = s["similarity_targets"]  # the mapping alone: the targets posed upright
+    assert mapped["source"] == "computed" and mapped["all"]["frames"] == len(wbf)
+    # robot = targets + 0.01 rad (and spikes): the two indices differ, but only a little
+    assert mapped["all"]["wbf_mean"] != s["similarity"]["all"]["wbf_mean"]
+    assert abs(mapped["all"]["wbf_mean"] - s["similarity"]["all"]["wbf_mean"]) < 0.05
+
+
+def test_the_comparison_table_lines_up_two_runs(run):
+    _, report, _ = run
+    other = {**report.summary, "falls": report.summary["falls"] + 2, "run": "bypass.mcap"}
+    md = compare_summaries(report.summary, other)
+    assert "| falls | 1 | 3 | 2.000 |" in md
+    assert "bypass.mcap" in md
+
+
+def test_a_log_without_run_topics_is_refused_with_the_file_named(tmp_path):
+    from shared.messages import ReplayStatus
+    from shared.recording import RecordingWriter
+
+    with RecordingWriter(tmp_path / "other.mcap") as w:
+        w.write("capture/status", ReplayStatus.build(replay_id="x", state="started", path="p", frames_sent=0, frames_total=0))
+    with pytest.raises(RecordingError, match="other.mcap"):
+        write_report(tmp_path / "other.mcap", tmp_path / "out")
