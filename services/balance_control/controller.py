@@ -24,6 +24,7 @@ POLYGON_ROWS = 8
 """CoM-polygon inequality rows per period (a hull of two soles has at most 8 edges)."""
 
 LEG_JOINTS = tuple(n for n in NAO_JOINTS if any(k in n for k in ("Hip", "Knee", "Ankle")))
+ARM_JOINTS = tuple(n for n in NAO_JOINTS if any(k in n for k in ("Shoulder", "Elbow", "Wrist")))
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,9 @@ class BalanceSettings:
     servo kp to each setpoint (position servos sag under load; NAO's hip roll by ~2 deg on one leg);
     leg_blend_s: when the legs go back to imitating (single support reached, back in double
     support) their target rates and weights ramp up over this time [s]: a leg that snapped back to
-    its target at full rate rocks the support foot onto an edge in physics.
+    its target at full rate rocks the support foot onto an edge in physics;
+    walk_arm_speed: cap [rad/s] on the arms' target rates while walking (the ZMP gait models a
+    point mass: arms swung at full speed while walking toppled the NAO in the dance_a clip).
     """
 
     dt_s: float = 0.01
@@ -57,6 +60,7 @@ class BalanceSettings:
     torso_weight: float = 10.0
     hold_leg_weight: float = 0.1
     leg_blend_s: float = 2.0
+    walk_arm_speed: float = 2.0
     droop_compensation: bool = True
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
@@ -67,6 +71,8 @@ class BalanceSettings:
             object.__setattr__(self, "qp", QpSettings(**{**self.qp.__dict__, "dt_s": self.dt_s}))
         if not (0 < self.target_gain <= 1 and 0 < self.foot_gain <= 1 and 0 < self.task_gain <= 1):
             raise ModelError("BalanceSettings: target_gain, foot_gain and task_gain must lie in (0, 1]")
+        if not self.walk_arm_speed > 0:
+            raise ModelError(f"BalanceSettings: walk_arm_speed must be > 0 [rad/s], got {self.walk_arm_speed}")
         if not self.leg_blend_s > 0:
             raise ModelError(f"BalanceSettings: leg_blend_s must be > 0 [s], got {self.leg_blend_s}")
 
@@ -128,6 +134,7 @@ class BalanceController:
         self._fk = mujoco.MjData(self.model)
         self._act = np.array([NAO_JOINTS.index(n) for n in ACTUATED_JOINTS])
         self._legs = np.array([NAO_JOINTS.index(n) for n in LEG_JOINTS])
+        self._arms = np.array([NAO_JOINTS.index(n) for n in ARM_JOINTS])
         self._site = self.feet.site
         act_ids = [self.model.actuator(n).id for n in ACTUATED_JOINTS]
         self._kp = self.model.actuator_gainprm[act_ids, 0].copy()
@@ -314,6 +321,8 @@ class BalanceController:
         s, qp, dt = self.settings, self.qp, self.settings.dt_s
         rates = qp.target_rates(self.targets, s.target_gain)
         rates[self._legs] *= self._leg_blend
+        if plan.phase == Phase.WALK:
+            rates[self._arms] = np.clip(rates[self._arms], -s.walk_arm_speed, s.walk_arm_speed)
         tasks: list[Task] = []
         jcom = qp.com_jacobian()
         com = qp.com()

@@ -18,9 +18,11 @@ from services.balance_control.transitions import Phase, SwingTarget, TickPlan
 class GaitSettings:
     """Attributes (times [s], lengths [m]): single_s / double_s per step; start_s / end_s double support
     before the first and after the last step; step_height_m swing apex; swing_speed cap [m/s] of the
-    swing-foot feedback; footsteps, preview: their settings (preview's dt and CoM height are set by the gait)."""
+    swing-foot feedback; footsteps, preview: their settings (preview's dt and CoM height are set by the gait).
+    single_s 0.6 rather than 0.5: with 0.5 the NAO fell 3.5 s into the 1 m walk of the DeepMimic walk
+    clip (scripts/bench_imitation_inprocess.py, noise seed 0); 0.6 walked it on every seed tried."""
 
-    single_s: float = 0.5
+    single_s: float = 0.6
     double_s: float = 0.25
     start_s: float = 0.8
     end_s: float = 1.0

@@ -121,3 +121,27 @@ def test_state_machine_lifts_only_after_the_com_is_over_the_support_foot_and_lan
         if out.diagnostics.phase == "single":
             break
     assert list(dict.fromkeys(seen)) == ["shift", "lift", "single"] and out.diagnostics.mode == "left"
+
+
+def test_arms_follow_their_targets_at_most_walk_arm_speed_while_walking_and_at_full_rate_otherwise() -> None:
+    """Arms swung at full rate during a ZMP walk toppled the NAO (dance_a clip); standing, they must not be slowed."""
+    from services.balance_control.controller import ARM_JOINTS, BalanceSettings
+    from shared.robots.nao import NAO_JOINTS, stand_pose
+
+    settings = BalanceSettings()
+    goal = {**stand_pose(), "LShoulderPitch": -1.0, "RShoulderPitch": -1.0, "LElbowRoll": -1.4}
+    arms = [NAO_JOINTS.index(n) for n in ARM_JOINTS]
+
+    def arm_rates(ctrl: BalanceController, walk: WalkCommand | None) -> np.ndarray:
+        ctrl.step(goal, "double", walk)
+        plan = ctrl.gait.tick(ctrl._k) if ctrl.gait is not None else ctrl.machine._double()
+        rates, _ = ctrl._objective(plan)  # the joint-rate objective theta_dot_T of eq. 34 for the next period
+        return rates[arms]
+
+    walking = BalanceController(settings)
+    rates = arm_rates(walking, WalkCommand(0.1, 0.0, 0.0))
+    assert walking.machine.phase.value == "walk"
+    assert np.abs(rates).max() <= settings.walk_arm_speed + 1e-9
+    assert np.abs(rates).max() >= settings.walk_arm_speed - 1e-6, "the cap should bind for these targets"
+    standing = arm_rates(BalanceController(settings), None)
+    assert np.abs(standing).max() > 1.5 * settings.walk_arm_speed

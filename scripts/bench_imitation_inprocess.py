@@ -1,0 +1,263 @@
+"""In-process imitation benchmark: clip -> Kinect noise -> MotionMapper -> BalanceController -> MuJoCo, QP vs bypass.
+
+    MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation_inprocess.py [--clips walk kick punch dance_a]
+        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--json out.json]
+
+The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
+simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
+than the bus: each DeepMimic clip (30 Hz) is noised (6 mm jitter, 0.5 % leaping errors, the noise
+model's default drop-outs), replayed ``--passes`` times back to back (the mapper restarts at each
+pass, as the mapping service does when frame indices restart), mapped frame by frame with the
+recording's FSR contacts, and balanced every 10 ms; the robot stands ``--settle-s`` before the
+clip and the run goes on ``--tail-s`` after it. The bypass baseline sends the mapped targets to
+the simulator directly.
+
+Per capture frame the robot's answer is its state just before the next frame (the evaluation's
+alignment rule): WBF/LLF (services/evaluation/similarity.py) of the noised skeleton against
+NaoSkeleton.pose(measured joints, measured torso orientation); "map" is the mapped targets posed
+upright (mapping only, no physics). Phases by the mapper's mode: D double, S single (left/right),
+W walking. Mode switches: the mapper's changes on the noised stream; "false" ones have no change
+(same previous -> new) within +-3 frames on the clean stream. "robot" counts the controller's
+single-support entries. CoM margin: the physical CoM's distance inside the physical support
+polygon [m] (negative: outside) and the QP model's, outside walking (a ZMP gait moves the CoM
+outside the stance foot on purpose). "qp" (json only): Theta_S posed in the QP model's torso
+orientation, to split the loss between the QP and the servos. QP p50/p99: solve time per control period
+[ms] (noisy: the machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState  # noqa: E402
+from services.balance_control.footsteps import WalkCommand  # noqa: E402
+from services.balance_control.qp import QpSettings  # noqa: E402
+from services.balance_control.support import support_sides  # noqa: E402
+from services.capture_replay.noise import NoiseSettings, apply_noise  # noqa: E402
+from services.capture_replay.readers import read_recording  # noqa: E402
+from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
+from services.evaluation.similarity import similarity  # noqa: E402
+from services.motion_mapping.mapper import MotionMapper  # noqa: E402
+from services.motion_mapping.mode_switch import SupportMode  # noqa: E402
+from services.simulation.physics import Simulator  # noqa: E402
+from services.simulation.support import signed_distance_inside  # noqa: E402
+from shared.robots.nao import NAO_JOINTS, joint_limits  # noqa: E402
+
+PERIOD_S = 0.01
+MODE_NAMES = {SupportMode.DOUBLE: "double", SupportMode.SINGLE_LEFT: "left", SupportMode.SINGLE_RIGHT: "right",
+              SupportMode.WALKING: "walking"}
+PHASE = {"double": "D", "left": "S", "right": "S", "walking": "W"}
+
+
+def _within_limits(walk: WalkCommand, limits) -> WalkCommand:
+    """The balance service's rule: a walk beyond the planner's largest command is scaled down, direction kept."""
+    v = np.asarray(walk, dtype=float)
+    worst = float(np.max(np.abs(v) / np.asarray(limits, dtype=float)))
+    return walk if worst <= 1.0 else WalkCommand(*(v / worst).tolist())
+
+
+def map_stream(seq, passes: int):
+    """Map `passes` replays of a sequence frame by frame; per emission: time [s], positions, targets, mode, change, walk."""
+    mapper = MotionMapper(joint_limits())
+    span = float(seq.times[-1] - seq.times[0]) + float(np.median(np.diff(seq.times)))
+    rows = []
+    for p in range(passes):
+        mapper.reset()
+        for k in range(len(seq)):
+            t = p * span + float(seq.times[k] - seq.times[0])
+            contacts = None if seq.contacts is None else (bool(seq.contacts[k, 0]), bool(seq.contacts[k, 1]))
+            out = mapper.step(seq.positions[k], t, tracking=seq.tracking[k],
+                              hands=(seq.hand_left[k], seq.hand_right[k]), contacts=contacts)
+            change = None if out.change is None else (MODE_NAMES[out.change.previous], MODE_NAMES[out.mode])
+            step = out.locomotion
+            walk = WalkCommand(step.dx_m, step.dy_m, step.omega_rad) if step is not None and step.walk else None
+            rows.append((t, seq.positions[k], out.angles, MODE_NAMES[out.mode], change, walk))
+    return rows
+
+
+def false_switches(noisy_rows, clean_rows, window: int = 3) -> int:
+    clean = [(i, r[4]) for i, r in enumerate(clean_rows) if r[4] is not None]
+    bad = 0
+    for i, r in enumerate(noisy_rows):
+        if r[4] is not None and not any(abs(i - j) <= window and c == r[4] for j, c in clean):
+            bad += 1
+    return bad
+
+
+def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tail_s: float) -> dict:
+    """Run the loop over the mapped emissions; returns per-frame similarity and per-period diagnostics."""
+    sim = Simulator("nao")
+    ctrl = BalanceController(settings)
+    skel = NaoSkeleton.default()
+    limits = settings.gait.footsteps.max_command
+    n_periods = int(round((settle_s + rows[-1][0] + tail_s) / PERIOD_S))
+    frame_t = np.array([settle_s + r[0] for r in rows])
+    nxt = 0  # next emission to deliver
+    targets, mode, walk = None, "double", None
+    frames: list[dict] = []
+    solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
+    fell_at = None
+    pending_eval = None  # index of the frame whose answer is the state before the next emission
+    t0 = time.perf_counter()
+    for k in range(n_periods):
+        t = k * PERIOD_S
+        if nxt < len(rows) and t + 1e-9 >= frame_t[nxt]:
+            # the robot's answer to the previous frame: its state now, before this frame's command
+            if pending_eval is not None:
+                frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl))
+            while nxt < len(rows) and t + 1e-9 >= frame_t[nxt]:
+                _, _, targets, mode, _, w = rows[nxt]
+                if w is not None:
+                    walk = _within_limits(w, limits)
+                pending_eval = nxt
+                nxt += 1
+        snap = sim.snapshot()
+        if bypass:
+            if targets is not None:
+                names = [j for j in targets if j != "RHipYawPitch"]
+                sim.command(names, [targets[j] for j in names])
+        else:
+            measured = MeasuredState(dict(zip(snap.names, snap.positions)), snap.base_position, snap.base_quaternion)
+            out = ctrl.step(targets, mode, walk, measured)
+            walk = None
+            sim.command(out.names, out.positions, out.velocities)
+            d = out.diagnostics
+            solve_ms.append(1e3 * d.solve_time_s)
+            if d.phase != "walk":  # the QP model's CoM inside the feet it stands on (a shift's target polygon is smaller)
+                on = support_sides(ctrl.machine.mode)
+                qp_margin.append(ctrl.feet.polygon(ctrl.qp.data, on).distance_inside(ctrl.qp.com()))
+            robot_modes.append(d.mode)
+        sim.step(PERIOD_S)
+        after = sim.snapshot()
+        walking = not bypass and ctrl.gait is not None
+        if len(after.support_polygon_world) >= 3 and not walking:
+            phys_margin.append(signed_distance_inside(after.support_polygon_world, after.com_world))
+        if after.fallen:
+            fell_at = after.sim_time_s
+            break
+    if pending_eval is not None and fell_at is None:
+        frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl))
+    singles = sum(1 for a, b in zip(robot_modes, robot_modes[1:]) if b in ("left", "right") and a != b)
+    return {"frames": frames, "fell_at_s": fell_at, "n_frames": len(rows), "solve_ms": solve_ms,
+            "qp_margin": qp_margin, "phys_margin": phys_margin, "robot_singles": singles,
+            "wall_s": time.perf_counter() - t0}
+
+
+def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> dict:
+    """Similarity of the robot's answer (measured joints and torso orientation), of the mapped targets
+    (upright) and, with the QP, of the stable pose Theta_S in the QP model's torso orientation."""
+    _, human, targets, mode, _, _ = row
+    angles = dict(zip(snap.names, snap.positions.tolist()))
+    robot = to_camera(skel.pose(angles, base_wxyz=snap.base_quaternion))
+    mapped = to_camera(skel.pose(targets))
+    s, m = similarity(human, robot), similarity(human, mapped)
+    out = {"phase": PHASE[mode], "wbf": float(s.wbf), "llf": float(s.llf), "map_wbf": float(m.wbf), "map_llf": float(m.llf),
+           "wbf_links": s.wbf_links.tolist(), "map_wbf_links": m.wbf_links.tolist()}
+    if ctrl is not None:
+        stable = dict(zip(NAO_JOINTS, ctrl.stable_pose.tolist()))
+        q = to_camera(skel.pose(stable, base_wxyz=ctrl.qp.data.qpos[3:7].copy()))
+        st = similarity(human, q)
+        out.update(qp_wbf=float(st.wbf), qp_llf=float(st.llf), robot_phase=ctrl.machine.phase.value if ctrl.gait is None else "walk")
+    return out
+
+
+def summarise(res: dict) -> dict:
+    out = {"falls": int(res["fell_at_s"] is not None), "fell_at_s": res["fell_at_s"],
+           "frames_judged": len(res["frames"]), "frames": res["n_frames"], "robot_singles": res["robot_singles"],
+           "phys_margin_min_m": min(res["phys_margin"]) if res["phys_margin"] else None,
+           "qp_margin_min_m": min(res["qp_margin"]) if res["qp_margin"] else None,
+           "qp_p50_ms": float(np.percentile(res["solve_ms"], 50)) if res["solve_ms"] else None,
+           "qp_p99_ms": float(np.percentile(res["solve_ms"], 99)) if res["solve_ms"] else None,
+           "wall_s": res["wall_s"], "phases": {}}
+    for ph in ("D", "S", "W", "all"):
+        fr = [f for f in res["frames"] if ph == "all" or f["phase"] == ph]
+        if fr:
+            out["phases"][ph] = {"n": len(fr), **{k: float(np.mean([f[k] for f in fr])) for k in ("wbf", "llf", "map_wbf", "map_llf", "qp_wbf", "qp_llf") if k in fr[0]},
+                              "wbf_links": np.mean([f["wbf_links"] for f in fr], axis=0).round(3).tolist(),
+                              "map_wbf_links": np.mean([f["map_wbf_links"] for f in fr], axis=0).round(3).tolist()}
+    return out
+
+
+def _cell(ph: dict, key: str) -> str:
+    return f"{ph[key]:.3f}" if ph else "  –  "
+
+
+def print_table(clip: str, switches: int, false: int, results: dict[str, dict]) -> None:
+    print(f"\n{clip}: mapper mode switches {switches} (false {false})")
+    print(f"  {'run':<7} {'fall':>4} {'judged':>9} {'robotS':>6} {'D wbf/llf (n)':>20} {'S wbf/llf (n)':>20} "
+          f"{'W wbf/llf (n)':>20} {'all wbf/llf':>12} {'map all':>12} {'CoM min phys/QP [mm]':>21} {'QP p50/p99 [ms]':>16}")
+    for label, s in results.items():
+        cells = []
+        for ph in ("D", "S", "W"):
+            p = s["phases"].get(ph)
+            cells.append(f"{p['wbf']:.3f}/{p['llf']:.3f} ({p['n']:3d})" if p else "–")
+        a = s["phases"].get("all")
+        allc = f"{a['wbf']:.3f}/{a['llf']:.3f}" if a else "–"
+        mapc = f"{a['map_wbf']:.3f}/{a['map_llf']:.3f}" if a else "–"
+        fall = "0" if not s["falls"] else f"1@{s['fell_at_s']:.1f}"
+        com = f"{1e3 * s['phys_margin_min_m']:.1f}" if s["phys_margin_min_m"] is not None else "–"
+        com += f"/{1e3 * s['qp_margin_min_m']:.1f}" if s["qp_margin_min_m"] is not None else "/–"
+        qp = f"{s['qp_p50_ms']:.2f}/{s['qp_p99_ms']:.2f}" if s["qp_p50_ms"] is not None else "–"
+        print(f"  {label:<7} {fall:>4} {s['frames_judged']:>4}/{s['frames']:<4} {s['robot_singles']:>6} {cells[0]:>20} "
+              f"{cells[1]:>20} {cells[2]:>20} {allc:>12} {mapc:>12} {com:>21} {qp:>16}")
+
+
+def _settings(solver: str, items: list[str]) -> BalanceSettings:
+    """BalanceSettings with FIELD=VALUE overrides; "group.field" reaches a nested settings group (gait, transitions)."""
+    top: dict[str, float] = {}
+    nested: dict[str, dict[str, float]] = {}
+    for item in items:
+        key, value = item.split("=", 1)
+        group, _, name = key.rpartition(".")
+        (nested.setdefault(group, {}) if group else top)[name] = float(value)
+    base = BalanceSettings()
+    groups = {g: dataclasses.replace(getattr(base, g), **kv) for g, kv in nested.items()}
+    return BalanceSettings(qp=QpSettings(solver=solver), **top, **groups)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clips", nargs="+", default=["walk", "kick", "punch", "dance_a"])
+    parser.add_argument("--passes", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0, help="noise seed")
+    parser.add_argument("--solver", default="osqp", help="QP back end (osqp, daqp, ...)")
+    parser.add_argument("--settle-s", type=float, default=1.0)
+    parser.add_argument("--tail-s", type=float, default=1.0)
+    parser.add_argument("--no-bypass", action="store_true", help="skip the bypass baseline")
+    parser.add_argument("--json", default=None, help="write the summaries here")
+    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                        help="override BalanceSettings fields (floats), e.g. target_gain=0.3 or gait.single_s=0.5")
+    args = parser.parse_args()
+    settings = _settings(args.solver, args.set)
+    noise = NoiseSettings(jitter_m=0.006, leap_rate=0.005)
+    report = {}
+    for clip in args.clips:
+        seq = read_recording(f"deepmimic:{clip}")
+        noisy = apply_noise(seq, noise, seed=args.seed)
+        rows, clean = map_stream(noisy, args.passes), map_stream(seq, args.passes)
+        switches = sum(r[4] is not None for r in rows)
+        false = false_switches(rows, clean)
+        runs = {"qp": summarise(run_clip(rows, False, settings, args.settle_s, args.tail_s))}
+        if not args.no_bypass:
+            runs["bypass"] = summarise(run_clip(rows, True, settings, args.settle_s, args.tail_s))
+        print_table(clip, switches, false, runs)
+        report[clip] = {"switches": switches, "false_switches": false, **runs}
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
