@@ -92,6 +92,20 @@ services:
       MIMIC_BYPASS: ${MIMIC_BYPASS:-false}
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "balance-control"]}
 
+  trajectory-planning:
+    <<: *control
+    command: ["python", "-m", "services.trajectory_planning"]
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "trajectory-planning"]}
+
+  policy-inference:
+    <<: *training
+    command: ["python", "-m", "services.policy_inference"]
+    environment:
+      <<: *training-env
+      MIMIC_POLICY: ${MIMIC_POLICY:-/opt/mimic/models/policies/jaco2_reach}
+      MIMIC_PLANNER: ${MIMIC_PLANNER:-policy}
+    healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "policy-inference"]}
+
 networks:
   control: {}
   training: {}

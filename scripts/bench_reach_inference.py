@@ -1,7 +1,7 @@
 """Benchmark reach policy inference: µs per policy call and per rollout step, vs the DLS baseline.
 
 Goal (issue 6): policy inference ≤ 0.2 ms per step. Measured in one process on the same goals:
-(a) the policy call alone (obs dict → action), (b) a whole planned reach per step (env kinematics,
+(a) the policy call alone (obs dict → action; also timed call by call for median and p99), (b) a whole planned reach per step (env kinematics,
 collision check, rule bookkeeping + the policy), each for the learned policy and for the DLS
 controller. Without a saved policy, a stand-in numpy MLP of the trainer's shape (17 → 256 → 256 →
 6, random weights) times the forward pass (said so in the output).
@@ -77,6 +77,17 @@ def _us_per_call(act, observations: list[dict], repeats: int) -> tuple[float, fl
     return _median_us(run, repeats)
 
 
+def _per_call_percentiles(act, observations: list[dict], repeats: int) -> tuple[float, float]:
+    """Median and p99 wall µs of single policy calls (each call timed on its own)."""
+    times = []
+    for _ in range(repeats):
+        for o in observations:
+            t0 = time.perf_counter_ns()
+            act(o)
+            times.append((time.perf_counter_ns() - t0) / 1e3)
+    return float(np.median(times)), float(np.percentile(times, 99))
+
+
 def _us_per_rollout_step(planner: ReachPlanner, goals: np.ndarray, repeats: int) -> tuple[float, float]:
     return _median_us(lambda: sum(planner.plan(g).steps for g in goals), repeats)
 
@@ -108,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     print("                        wall µs   CPU µs   (CPU: thread time, robust to a shared machine)")
     print(f"policy call:           {pol_call[0]:8.1f} {pol_call[1]:8.1f}   goal ≤ 200 µs: "
           f"{'met' if max(pol_call) <= 200 else 'NOT met'}")
+    single = _per_call_percentiles(learned, observations, args.repeats)
+    print(f"policy call, one by one: median {single[0]:.1f} µs, p99 {single[1]:.1f} µs wall")
     print(f"DLS call:              {dls_call[0]:8.1f} {dls_call[1]:8.1f}   policy / DLS (CPU) = {pol_call[1] / dls_call[1]:.2f}")
     print(f"rollout step, policy:  {pol_step[0]:8.1f} {pol_step[1]:8.1f}   policy + env kinematics, collisions, rules")
     print(f"rollout step, DLS:     {dls_step[0]:8.1f} {dls_step[1]:8.1f}   policy / DLS (CPU) = {pol_step[1] / dls_step[1]:.2f}")

@@ -31,6 +31,8 @@ STACK: tuple[Launch, ...] = (
     Launch("simulation-nao", "services.simulation", "control", ("--robot", "nao")),
     Launch("simulation-jaco2", "services.simulation", "control", ("--robot", "jaco2")),
     Launch("balance-control", "services.balance_control", "control"),
+    Launch("trajectory-planning", "services.trajectory_planning", "control"),
+    Launch("policy-inference", "services.policy_inference", "training"),
 )
 
 

@@ -1,7 +1,8 @@
 """Jaco2 kinematic limits for trajectory timing: the vendor's speeds plus chosen acceleration and jerk limits.
 
 Position and velocity limits come from the robot module (`shared.robots.jaco2`: joints 2 and 3 limited
-to 47°–313° and 19°–341°, joints 1, 4, 5, 6 continuous; 36°/s for joints 1–3, 48°/s for 4–6, Kinova's
+to 47°–313° and 19°–341°, joints 1, 4, 5, 6 continuous, wound at most ±2π as the model's actuators
+accept; 36°/s for joints 1–3, 48°/s for 4–6, Kinova's
 maxima for the big and small actuators). Kinova does not document joint acceleration or jerk limits
 for the Gen2 arm, so they are chosen here:
 
@@ -19,6 +20,7 @@ for the Gen2 arm, so they are chosen here:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -42,15 +44,19 @@ def _frozen(values: object, name: str) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class KinematicLimits:
     """Per-joint limits of joints 1..6: position [rad] (±inf where continuous), velocity [rad/s],
-    acceleration [rad/s²], jerk [rad/s³]."""
+    acceleration [rad/s²], jerk [rad/s³], and how far a continuous joint may wind up, ±winding_rad
+    [rad] (inf: without bound; the Jaco2 model's actuators accept ±2π)."""
 
     position_lower: np.ndarray
     position_upper: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
     jerk: np.ndarray
+    winding_rad: float = math.inf
 
     def __post_init__(self) -> None:
+        if not self.winding_rad >= math.pi:
+            raise ModelError(f"winding_rad must be ≥ π (a continuous joint must reach every angle); got {self.winding_rad}")
         for name in ("position_lower", "position_upper", "velocity", "acceleration", "jerk"):
             object.__setattr__(self, name, _frozen(getattr(self, name), name))
         for name in ("velocity", "acceleration", "jerk"):
@@ -73,10 +79,15 @@ def jaco2_limits(model: mujoco.MjModel | None = None) -> KinematicLimits:
     """The Jaco2's limits: position and velocity from the robot model, acceleration and jerk chosen above."""
     model = model if model is not None else jaco2.load_model(scene=False)
     position = jaco2.joint_limits(model)
+    continuous = [n for n, lo in zip(jaco2.JACO2_JOINTS, position.lower) if np.isinf(lo)]
+    ranges = np.array([model.actuator(n).ctrlrange for n in continuous])
+    if not np.allclose(ranges, ranges[0]) or not np.isclose(-ranges[0, 0], ranges[0, 1]):
+        raise ModelError(f"the continuous joints {continuous} need one symmetric actuator range; got {ranges.tolist()}")
     return KinematicLimits(
         position_lower=position.lower,
         position_upper=position.upper,
         velocity=jaco2.velocity_limits(model),
         acceleration=np.full(6, ACCELERATION_LIMIT_RAD_S2),
         jerk=np.full(6, JERK_LIMIT_RAD_S3),
+        winding_rad=float(ranges[0, 1]),
     )

@@ -3,8 +3,8 @@
 Why Ruckig, per segment, and not TOPP-RA: the velocity-controlled Kinova joints want a setpoint
 stream whose velocity is the derivative of its position and whose acceleration changes smoothly, so
 the trajectory must be jerk-limited; TOPP-RA (toppra) limits velocity and acceleration only (its
-acceleration is piecewise constant on the path grid) and takes 7–20 ms for 20 waypoints here,
-against ≤ 1 ms for this planner (scripts/bench_planning.py). Ruckig's community version computes
+acceleration is piecewise constant on the path grid) and takes ~20–30 ms for 20 waypoints here,
+against ~1 ms for this planner (scripts/bench_planning.py, same process, same waypoints). Ruckig's community version computes
 intermediate waypoints only through its cloud API (checked: "could not reach cloud API server") — a
 control host must not depend on that — so each waypoint-to-waypoint section is a separate
 state-to-state Ruckig problem, time-synchronised across the six joints, with a duration rounded up
@@ -99,6 +99,9 @@ def clamped_spline_velocities(times: np.ndarray, points: np.ndarray, v_start: np
     rhs[-1] -= hl[-1] * v_end
     # Row i: h_i·v[i-1] + 2(h_{i-1} + h_i)·v[i] + h_{i-1}·v[i+1] (de Boor); LAPACK's tridiagonal solver
     # directly, because scipy's solve_banded costs ~30× more for this size.
+    if len(h) == 2:  # one interior knot: scipy's dgtsv wrapper refuses empty off-diagonals
+        v[1] = rhs[0] / (2.0 * (hl[0] + hr[0]))
+        return v
     *_, x, info = dgtsv(hr[1:], 2.0 * (hl + hr), hl[:-1], rhs, overwrite_b=1)
     if info != 0:
         raise SolverError(f"the pass-through spline system is singular (LAPACK dgtsv info={info})", problem=times)
@@ -162,8 +165,9 @@ class TrajectoryPlanner:
         inp.max_velocity = self.limits.velocity.tolist()
         inp.max_acceleration = self.limits.acceleration.tolist()
         inp.max_jerk = self.limits.jerk.tolist()
-        inp.max_position = np.where(self.limits.continuous, _BIG_POSITION, self.limits.position_upper).tolist()
-        inp.min_position = np.where(self.limits.continuous, -_BIG_POSITION, self.limits.position_lower).tolist()
+        wind = min(self.limits.winding_rad, _BIG_POSITION)
+        inp.max_position = np.where(self.limits.continuous, wind, self.limits.position_upper).tolist()
+        inp.min_position = np.where(self.limits.continuous, -wind, self.limits.position_lower).tolist()
         inp.synchronization = ruckig.Synchronization.Time
         inp.duration_discretization = ruckig.DurationDiscretization.Discrete
         self._inp = inp

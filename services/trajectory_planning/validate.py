@@ -1,4 +1,5 @@
-"""Refuse bad Jaco2 waypoints with a typed reason, and unwrap continuous joints so moves take the short way."""
+"""Refuse bad Jaco2 waypoints with a typed reason; unwrap continuous joints so moves take the short way
+(or the long way when the short one would wind a joint beyond its range)."""
 
 from __future__ import annotations
 
@@ -91,6 +92,10 @@ def validate_state(
     q = _vector(position, "current position [rad]")
     v = np.zeros(6) if velocity is None else _vector(velocity, "current velocity [rad/s]")
     _check_limits(q, limits, tolerance_rad, "current position", None)
+    wound = limits.continuous & (np.abs(q) > limits.winding_rad + tolerance_rad)
+    if np.any(wound):
+        j = int(np.flatnonzero(wound)[0])
+        raise WaypointError("state", f"current position: {JACO2_JOINTS[j]} = {q[j]:.4f} rad is wound beyond ±{limits.winding_rad:.4f} rad")
     return q, v
 
 
@@ -104,6 +109,36 @@ def unwrap_continuous(waypoints: np.ndarray, start: np.ndarray, continuous: np.n
     wrapped = np.mod(step + np.pi, 2.0 * np.pi) - np.pi  # in [-π, π)
     resolved = start + np.cumsum(wrapped, axis=0)
     return np.where(continuous[None, :], resolved, waypoints)
+
+
+def fit_winding(waypoints: np.ndarray, start: np.ndarray, limits: KinematicLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Shift unwrapped continuous joints by whole turns so every waypoint lies within ±winding_rad.
+
+    The short way from `start` is kept when it fits; otherwise the joint goes round the other way
+    (the shift closest to the short way). Returns the waypoints and, per joint, the turns added.
+
+    Raises:
+        WaypointError: reason "position_limit" when a joint's waypoints span more than the winding range.
+    """
+    turns = np.zeros(6)
+    if not np.isfinite(limits.winding_rad):
+        return waypoints, turns
+    w, two_pi, cont = limits.winding_rad, 2.0 * math.pi, limits.continuous
+    low, high = waypoints.min(axis=0), waypoints.max(axis=0)
+    k_min = np.ceil((-w - low) / two_pi - 1e-12)
+    k_max = np.floor((w - high) / two_pi + 1e-12)
+    bad = cont & (k_min > k_max)
+    if np.any(bad):
+        j = int(np.flatnonzero(bad)[0])
+        raise WaypointError(
+            "position_limit",
+            f"{JACO2_JOINTS[j]} sweeps {high[j] - low[j]:.3f} rad over the waypoints; it winds at most ±{w:.4f} rad",
+            joint=JACO2_JOINTS[j],
+        )
+    turns = np.where(cont, np.minimum(np.maximum(0.0, k_min), k_max), 0.0)
+    if not turns.any():
+        return waypoints, turns
+    return waypoints + two_pi * turns, turns
 
 
 def validate_waypoints(
@@ -139,18 +174,18 @@ def validate_waypoints(
             "non_finite", f"waypoint {row}: {JACO2_JOINTS[col]} is {w[row, col]}", index=int(row), joint=JACO2_JOINTS[col]
         )
     _check_limits(w, limits, settings.limit_tolerance_rad, "waypoints", np.arange(len(w)))
-    resolved = unwrap_continuous(w, current_position, limits.continuous)
+    resolved, turns = fit_winding(unwrap_continuous(w, current_position, limits.continuous), current_position, limits)
     steps = np.abs(np.diff(np.vstack([current_position[None, :], resolved]), axis=0))
-    bounds = np.full(len(w), settings.max_step_rad)
-    bounds[0] = settings.max_start_step_rad
-    too_far = steps > bounds[:, None]
+    bounds = np.full((len(w), 6), settings.max_step_rad)
+    bounds[0] = settings.max_start_step_rad + 2.0 * math.pi * np.abs(turns)  # the long way round, when forced
+    too_far = steps > bounds
     if np.any(too_far):
         row, col = np.argwhere(too_far)[0]
         since = "the current state" if row == 0 else f"waypoint {row - 1}"
         raise WaypointError(
             "jump",
             f"waypoint {row}: {JACO2_JOINTS[col]} moves {steps[row, col]:.3f} rad since {since}; "
-            f"at most {bounds[row]:.3f} rad is plausible",
+            f"at most {bounds[row, col]:.3f} rad is plausible",
             index=int(row),
             joint=JACO2_JOINTS[col],
         )

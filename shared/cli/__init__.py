@@ -6,10 +6,10 @@ import argparse
 import logging
 import sys
 
-from shared.cli import imitate, record, replay, status, up
+from shared.cli import imitate, reach, record, replay, status, up
 from shared.router import DEFAULT_ENDPOINT
 
-COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "imitate": imitate}
+COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "imitate": imitate, "reach": reach}
 
 
 def bus_options(parser: argparse.ArgumentParser) -> None:

@@ -40,13 +40,14 @@ class JointWaypoints(Message):
     """The policy's joint-angle sequence Φ for one goal (training host → control host)."""
 
     SCHEMA = "mimic.JointWaypoints"
-    VERSION = 1
+    VERSION = 2  # 2: tolerance_m
 
     goal_id: str
     names: tuple[str, ...]
     waypoints: FloatArray = Field(description="N waypoints x len(names) joint angles [rad], row-major")
     goal_base: Vec3
     predicted_error_m: float = Field(ge=0, description="policy-model distance to the goal at the end [m]")
+    tolerance_m: float = Field(default=0.01, gt=0, le=0.2, description="the goal's success radius [m]")
     rules: dict[str, bool] = Field(default_factory=dict, description="human motion rules held along Φ")
 
     @model_validator(mode="after")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from planning_cases import DEG, SPEC_LIMITS, random_case, wrap_error
 
+from services.trajectory_planning.limits import jaco2_limits
 from services.trajectory_planning.planner import PlannerSettings, TrajectoryPlanner, plan_trajectory
 from services.trajectory_planning.validate import WaypointError
 
@@ -80,6 +81,17 @@ def test_passes_through_every_waypoint_in_order(plans):
         assert np.all(wrap_error(tr.positions[tr.waypoint_index], waypoints) < 1e-7)
 
 
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_short_waypoint_sets_are_planned_through_every_waypoint_within_the_speed_limits(planner, n):
+    """One to three waypoints (one interior spline knot at two) plan like twenty: every waypoint hit, at rest at the end."""
+    for seed in range(30):
+        waypoints, q0, v0 = random_case(seed, n=n)
+        tr = planner.plan(waypoints, q0, v0)
+        assert np.all(wrap_error(tr.positions[tr.waypoint_index], waypoints) < 1e-7)
+        assert np.all(np.abs(tr.velocities) <= SPEC_LIMITS.velocity + TOL)
+        assert np.all(tr.velocities[-1] == 0.0)
+
+
 def test_starts_at_the_current_state(plans):
     """The first sample is the measured position and velocity."""
     for (_, q0, v0), tr in plans:
@@ -124,6 +136,47 @@ def test_continuous_joint_takes_the_short_way_across_zero(planner):
     assert travel[-1] == pytest.approx(20 * DEG, abs=1e-9)
     assert np.all(np.diff(tr.positions[:, 0]) >= -1e-12)
     assert np.mod(tr.positions[-1, 0], 2 * np.pi) == pytest.approx(10 * DEG, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def wound_planner() -> TrajectoryPlanner:
+    """The planner on the Jaco2 model's own limits: continuous joints wind at most ±2π (the actuators' range)."""
+    limits = jaco2_limits()
+    assert limits.winding_rad == pytest.approx(2 * np.pi, abs=1e-6)
+    return TrajectoryPlanner(limits)
+
+
+def test_a_continuous_joint_goes_the_long_way_when_the_short_one_would_wind_it_past_two_pi(wound_planner):
+    """Joint 1 from 275° via 80° to 90°: the short way (+165°) would end at 450° > 360°, so it turns −195°
+    instead and stays inside ±2π."""
+    q0 = np.array([275 * DEG, 180 * DEG, 180 * DEG, 0.0, 0.0, 0.0])
+    waypoints = np.array([[80, 180, 180, 0, 0, 0], [90, 180, 180, 0, 0, 0]]) * DEG
+    tr = wound_planner.plan(waypoints, q0)
+    assert tr.positions[-1, 0] == pytest.approx(90 * DEG, abs=1e-9)
+    assert np.abs(tr.positions[:, 0]).max() <= 2 * np.pi + 1e-9
+    short = TrajectoryPlanner(SPEC_LIMITS).plan(waypoints, q0)  # unbounded winding: the short way
+    assert short.positions[-1, 0] == pytest.approx(450 * DEG, abs=1e-9)
+
+
+def test_a_continuous_joint_that_fits_keeps_the_short_way(wound_planner):
+    """Joint 4 from 10° to 350° turns −20° (ending at −10°, inside ±2π), never +340°."""
+    q0 = np.array([0.0, 180 * DEG, 180 * DEG, 10 * DEG, 0.0, 0.0])
+    tr = wound_planner.plan(np.array([[0, 180, 180, 350, 0, 0]]) * DEG, q0)
+    assert tr.positions[-1, 3] == pytest.approx(-10 * DEG, abs=1e-9)
+    assert np.all(np.diff(tr.positions[:, 3]) <= 1e-12)
+
+
+def test_waypoints_sweeping_more_than_the_winding_range_or_a_wound_state_are_refused(wound_planner):
+    """Joint 1 swept over 4.3π cannot fit in ±2π ('position_limit'); a measured joint 1 at 7 rad is refused ('state')."""
+    q0 = np.array([0.0, 180 * DEG, 180 * DEG, 0.0, 0.0, 0.0])
+    sweep = np.tile(q0, (30, 1))
+    sweep[:, 0] = np.linspace(0.1, 4.3 * np.pi, 30)  # 0.46 rad per waypoint, sent wrapped to [0, 2π)
+    with pytest.raises(WaypointError) as sweep_error:
+        wound_planner.plan(np.mod(sweep, 2 * np.pi), q0)
+    assert sweep_error.value.reason == "position_limit" and sweep_error.value.joint == "joint_1"
+    with pytest.raises(WaypointError) as state_error:
+        wound_planner.plan(q0[None, :], np.array([7.0, 180 * DEG, 180 * DEG, 0.0, 0.0, 0.0]))
+    assert state_error.value.reason == "state" and "joint_1" in str(state_error.value)
 
 
 def test_repeated_waypoints_are_passed_at_the_same_sample(planner):

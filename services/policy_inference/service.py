@@ -1,0 +1,157 @@
+"""policy-inference on the bus: reach goals in; the policy's joint waypoints Φ (or a rejection) out.
+
+Every goal on ``jaco2/goal`` is answered (FIFO, not latest-value: a goal is a request, not a
+control input). The policy is rolled out in the service's own kinematic Jaco2 model
+(`rollout.ReachPlanner`) from the pose it was trained from — seed 0's drooping start pose turned
+by joint 1 into the goal's octant — not from the measured ``jaco2/state``: the actor only knows
+the states its training episodes visited, so a rollout from an arbitrary arm pose would be
+outside what was learned and evaluated. The waypoints therefore start with that start pose
+(row 0); the trajectory planner first brings the arm there from wherever it is, then follows Φ.
+
+A goal is rejected — ``jaco2/goal_status`` state "rejected" with the reason, a health count by
+reason, and no waypoints — when it cannot be decoded (wrong schema, NaN, missing fields; answered
+when its ``goal_id`` can still be read), lies outside the arm's workspace (beyond reach, inside
+the base column, below the table: `rollout.Workspace`), the rollout ends in a collision, or no
+policy could be loaded at start.
+
+``--planner dls`` swaps the actor for rollout.py's damped-least-squares baseline (same action
+space and rollout, blind to the human rules, which the waypoints then report as broken): for
+comparison, and to run the stack before a policy is trained.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+
+from services.policy_inference.contract import CONTRACT, Settings
+from services.policy_inference.env import ReachEnv
+from services.policy_inference.rollout import HUMAN_RULES, GoalRejected, ReachPlanner, RolloutResult, RolloutSettings, dls_policy
+from shared import codec
+from shared.bus import Node
+from shared.errors import DecodeError, MimicError
+from shared.messages import ReachGoal
+from shared.robots.jaco2 import JACO2_JOINTS
+from shared.service import service_node
+
+log = logging.getLogger("mimic.policy-inference")
+
+
+def rule_summary(result: RolloutResult) -> dict[str, bool]:
+    """The rule checks a JointWaypoints carries, flat and named.
+
+    ``<rule>_every_step``: held at every waypoint after the start; ``<rule>_kept``: held from some
+    waypoint on through the end (the start pose cannot meet the α rule, see RolloutResult);
+    ``<rule>_at_end``: held at the last waypoint; ``reached``: within 1 cm in the policy's model;
+    ``all_hold``: reached with every rule at the end; ``humanlike``: reached, all rules at every step.
+    """
+    out: dict[str, bool] = {}
+    kept = result.kept_once_held
+    for rule in HUMAN_RULES:
+        out[f"{rule}_every_step"] = result.held_every_step[rule]
+        out[f"{rule}_kept"] = kept[rule]
+        out[f"{rule}_at_end"] = result.held_at_end[rule]
+    out["reached"] = result.held_at_end["reached"]
+    out["all_hold"] = result.held_at_end["all_hold"]
+    out["humanlike"] = result.humanlike
+    return out
+
+
+def goal_id_of(payload: bytes) -> str | None:
+    """The ``goal_id`` of an undecodable goal payload, when it is still a map with a string id."""
+    try:
+        goal_id = codec.unpack(payload).get("goal_id")
+    except DecodeError:
+        return None
+    return goal_id if isinstance(goal_id, str) and goal_id else None
+
+
+class PolicyInference:
+    """Holds the policy and its kinematic model; plans each goal and publishes the answer."""
+
+    def __init__(self, node: Node, settings: Settings) -> None:
+        self.node, self.settings = node, settings
+        self.waypoints = node.publisher("jaco2/waypoints")
+        self.status = node.publisher("jaco2/goal_status")
+        self.goal_key = node.keys.topic("jaco2/goal")
+        self._reasons: Counter[str] = Counter()
+        self._lock = threading.Lock()
+        self.planner: ReachPlanner | None = None
+        self.load_error = ""
+        rollout = RolloutSettings(stop_on=settings.stop_on)
+        if settings.planner == "dls":
+            self.planner = ReachPlanner(dls_policy(ReachEnv(rollout.env)), rollout)  # its Jacobians on its own model
+            node.detail["policy"] = "dls baseline (damped least squares, rule-blind)"
+        else:
+            try:
+                from services.policy_inference.policy import Policy  # torch: only this host imports it
+
+                policy = Policy.load(settings.policy)
+                self.planner = ReachPlanner(policy, rollout)
+                node.detail["policy"] = str(settings.policy)
+                node.detail["policy_command"] = policy.stats.get("command", "")
+            except MimicError as exc:
+                self.load_error = str(exc)
+        node.detail["rejected_goals"] = {}
+
+    def ready(self) -> None:
+        """Listed on the bus either way: 'ok' with a policy; 'degraded' (the load error as last_error) without
+        one, still answering every goal with a rejection that says why."""
+        self.node.ready()
+        if self.planner is None:
+            self.node.error(f"no policy loaded, every goal will be rejected: {self.load_error}")
+
+    def _rejected(self, goal_id: str | None, reason: str, detail: str, origin: float | None = None) -> None:
+        with self._lock:
+            self._reasons[reason] += 1
+            self.node.detail["rejected_goals"] = dict(self._reasons)
+        if goal_id is not None:
+            self.status.send(origin_stamp_s=origin, goal_id=goal_id, state="rejected", reason=f"{reason}: {detail}")
+
+    def on_garbage(self, payload: bytes, reason: str) -> None:
+        """A goal payload the codec refused (already counted by the node): answer it if it has an id."""
+        self._rejected(goal_id_of(payload), "malformed", reason)
+
+    def on_goal(self, goal: ReachGoal) -> None:
+        origin = goal.header.origin_stamp_s
+        if self.planner is None:
+            self.node.reject(self.goal_key, f"goal {goal.goal_id}: no policy loaded")
+            self._rejected(goal.goal_id, "no_policy", f"policy-inference has no policy ({self.load_error})", origin)
+            return
+        started = time.perf_counter()
+        try:
+            result = self.planner.plan(goal.position_base)
+        except GoalRejected as exc:
+            self.node.reject(self.goal_key, f"goal {goal.goal_id}: {exc.reason}: {exc.detail}")
+            self._rejected(goal.goal_id, exc.reason, exc.detail, origin)
+            return
+        plan_ms = 1e3 * (time.perf_counter() - started)
+        if result.collision:
+            detail = (f"the policy's rollout collides at step {result.steps} "
+                      f"({result.final_error_m:.3f} m from the goal); no waypoints sent")
+            self.node.reject(self.goal_key, f"goal {goal.goal_id}: collision: {detail}")
+            self._rejected(goal.goal_id, "collision", detail, origin)
+            return
+        self.waypoints.send(
+            origin_stamp_s=origin,
+            goal_id=goal.goal_id,
+            names=JACO2_JOINTS,
+            waypoints=tuple(result.waypoints.ravel().tolist()),
+            goal_base=tuple(result.goal.tolist()),
+            predicted_error_m=result.final_error_m,
+            tolerance_m=goal.tolerance_m,
+            rules=rule_summary(result),
+        )
+        log.info("goal %s: %d steps, predicted error %.4f m, all rules at end %s (%.1f ms)", goal.goal_id,
+                 result.steps, result.final_error_m, result.held_at_end["all_hold"], plan_ms)
+
+
+def main(settings: Settings) -> None:
+    with service_node(CONTRACT, settings) as node:
+        service = PolicyInference(node, settings)
+        node.subscribe("jaco2/goal", service.on_goal, on_reject=service.on_garbage)
+        service.ready()
+        node.wait()
+

@@ -1,0 +1,233 @@
+"""trajectory-planning on the bus: the policy's waypoints and the Jaco2 state in; trajectory, 100 Hz setpoints, status out.
+
+Each accepted ``jaco2/waypoints`` is timed from the arm's measured state (or, when a motion is in
+progress, from the setpoint being streamed, so the command stays continuous) by `planner.py`:
+one Ruckig state-to-state problem per waypoint section, within the Jaco2 speed limits and the
+chosen acceleration/jerk limits. Ruckig rather than TOPP-RA because Kinova's velocity loop wants
+jerk-limited setpoints whose velocity is the derivative of their position, which TOPP-RA's
+piecewise-constant acceleration does not give, and because it times 20 waypoints in about 1 ms
+against TOPP-RA's ~20–30 ms (planner.py, scripts/bench_planning.py). The sampled trajectory is published on
+``jaco2/trajectory`` and streamed on ``jaco2/command`` every 10 ms (positions and velocities of
+the same sample); after the last sample the final setpoint is held until the measured arm is at
+rest, then the end-effector error is measured by forward kinematics of the measured joints.
+
+``jaco2/goal_status`` follows each goal: "planned" (trajectory duration), "executing" (first
+setpoint sent), then "succeeded"/"failed" with the measured error and duration, "failed" when a
+newer goal preempts it, or "rejected" with the reason (waypoints beyond the joint limits, jumps,
+wrong joints, no fresh joint state, undecodable payload), counted by reason in health.
+Nothing here imports torch (tests/planning/test_planning_service.py checks it).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+
+import numpy as np
+
+from services.trajectory_planning.contract import CONTRACT, Settings
+from services.trajectory_planning.execution import Execution, MeasuredState, SettleSettings, Tick
+from services.trajectory_planning.planner import TrajectoryPlanner
+from services.trajectory_planning.validate import ValidationSettings, WaypointError
+from shared import codec
+from shared.bus import Node
+from shared.errors import DecodeError, SolverError
+from shared.messages import JointWaypoints, RobotState
+from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
+from shared.service import service_node
+
+log = logging.getLogger("mimic.trajectory-planning")
+
+
+def goal_id_of(payload: bytes) -> str | None:
+    """The ``goal_id`` of an undecodable payload, when it is still a map with a string id."""
+    try:
+        goal_id = codec.unpack(payload).get("goal_id")
+    except DecodeError:
+        return None
+    return goal_id if isinstance(goal_id, str) and goal_id else None
+
+
+def in_joint_order(names: tuple[str, ...], values: np.ndarray, extra_ok: bool = False) -> np.ndarray:
+    """Columns of `values` (…, len(names)) reordered to joint_1..joint_6 (others dropped when `extra_ok`).
+
+    Raises:
+        WaypointError: reason "shape" when the names are not the six arm joints (or lack one, with `extra_ok`).
+    """
+    missing = [n for n in JACO2_JOINTS if n not in names]
+    if missing or (not extra_ok and len(names) != len(JACO2_JOINTS)):
+        raise WaypointError("shape", f"need exactly the arm joints {', '.join(JACO2_JOINTS)}; got {', '.join(names)}")
+    return values[..., [names.index(n) for n in JACO2_JOINTS]]
+
+
+class TrajectoryPlanning:
+    """Plans each goal's waypoints, streams the active one, reports every goal's fate."""
+
+    def __init__(self, node: Node, settings: Settings) -> None:
+        self.node, self.settings = node, settings
+        self.planner = TrajectoryPlanner(validation=ValidationSettings(max_step_rad=settings.max_step_rad))
+        self.kinematics = Jaco2Kinematics()
+        self.settle = SettleSettings(settings.settle_velocity_rad_s, settings.settle_timeout_s)
+        self.trajectory = node.publisher("jaco2/trajectory")
+        self.command = node.publisher("jaco2/command")
+        self.status = node.publisher("jaco2/goal_status")
+        self.waypoints_key = node.keys.topic("jaco2/waypoints")
+        # Re-entrant: a tick (setpoint + status) and a preemption (swap + the old goal's final status)
+        # each run whole under it, so a preempted goal never gets a second final status or setpoint.
+        self._lock = threading.RLock()
+        self._state: MeasuredState | None = None
+        self._active: Execution | None = None
+        self._goals: dict[str, tuple[dict[str, bool], float]] = {}  # goal id -> (its rules, origin stamp [s])
+        self._reasons: Counter[str] = Counter()
+        node.detail["rejected_waypoints"] = {}
+        node.detail["active_goal"] = None
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def on_state(self, message: RobotState) -> None:
+        if message.robot != "jaco2":
+            self.node.reject(self.node.keys.topic("jaco2/state"), f"state of robot {message.robot!r}, expected 'jaco2'")
+            return
+        try:
+            names = message.names
+            q = in_joint_order(names, np.asarray(message.positions), extra_ok=True)  # a state may list the fingers too
+            v = in_joint_order(names, np.asarray(message.velocities), extra_ok=True)
+        except (WaypointError, IndexError) as exc:
+            self.node.reject(self.node.keys.topic("jaco2/state"), f"jaco2 state: {exc}")
+            return
+        with self._lock:
+            self._state = MeasuredState(time.monotonic(), q, v)
+
+    def on_garbage(self, payload: bytes, reason: str) -> None:
+        """Undecodable waypoints (already counted by the node): answer the goal when its id is readable."""
+        self._rejected(goal_id_of(payload), "malformed", f"malformed: {reason}", None)
+
+    def on_waypoints(self, message: JointWaypoints) -> None:
+        # Planned under the lock (≈ 1 ms): a motion in progress cannot advance between the setpoint the
+        # new plan starts from and the switch to it.
+        with self._lock:
+            self._plan(message)
+
+    def _plan(self, message: JointWaypoints) -> None:
+        origin = message.header.origin_stamp_s
+        try:
+            waypoints = in_joint_order(message.names, message.matrix())
+            start, how, continuing = self._start_state()
+            trajectory = self.planner.plan(waypoints, start.positions, start.velocities)
+        except WaypointError as exc:
+            self.node.reject(self.waypoints_key, f"goal {message.goal_id}: {exc}")
+            self._rejected(message.goal_id, exc.reason, str(exc), origin)
+            return
+        except SolverError as exc:
+            self.node.error(f"goal {message.goal_id}: planner failed: {exc}")
+            self._rejected(message.goal_id, "solver", str(exc), origin)
+            return
+        self.trajectory.send(
+            origin_stamp_s=origin, goal_id=message.goal_id, names=JACO2_JOINTS,
+            times_s=tuple(trajectory.times_s.tolist()), positions=tuple(trajectory.positions.ravel().tolist()),
+            velocities=tuple(trajectory.velocities.ravel().tolist()),
+        )
+        self.status.send(
+            origin_stamp_s=origin, goal_id=message.goal_id, state="planned", duration_s=trajectory.duration_s,
+            reason=f"{len(message.matrix())} waypoints timed into {len(trajectory.times_s)} samples "
+                   f"({trajectory.duration_s:.2f} s) from {how}",
+            rules=message.rules,
+        )
+        previous = self._active
+        self._active = Execution(message.goal_id, trajectory, np.asarray(message.goal_base), message.tolerance_m,
+                                 self.kinematics, self.settle, first_sent=continuing)
+        self._goals[message.goal_id] = (dict(message.rules), origin)
+        self.node.detail["active_goal"] = message.goal_id
+        if previous is not None and not previous.done:
+            self._finish(previous, "failed", f"preempted by goal {message.goal_id}", None, None)
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _start_state(self) -> tuple[MeasuredState, str, bool]:
+        """Where a new plan starts (and whether from the setpoint in progress, else a fresh measured state)."""
+        with self._lock:
+            active, state = self._active, self._state
+        if active is not None and not active.done and active.last is not None:
+            sp = active.last
+            return MeasuredState(time.monotonic(), sp.position, sp.velocity), f"the setpoint of goal {active.goal_id} in progress", True
+        if state is None:
+            raise WaypointError("state", "no jaco2/state received yet; is simulation-jaco2 (or the arm) running?")
+        age = time.monotonic() - state.received_s
+        if age > self.settings.state_max_age_s:
+            raise WaypointError("state", f"the last jaco2/state is {age:.2f} s old (at most {self.settings.state_max_age_s} s)")
+        return state, "the measured joint state", False
+
+    def _rejected(self, goal_id: str | None, reason: str, detail: str, origin: float | None) -> None:
+        with self._lock:
+            self._reasons[reason] += 1
+            self.node.detail["rejected_waypoints"] = dict(self._reasons)
+        if goal_id is not None:
+            self.status.send(origin_stamp_s=origin, goal_id=goal_id, state="rejected", reason=detail)
+
+    def _finish(self, execution: Execution, state: str, reason: str, error: float | None, duration: float | None) -> None:
+        with self._lock:
+            rules, origin = self._goals.pop(execution.goal_id, ({}, None))
+        self.status.send(origin_stamp_s=origin, goal_id=execution.goal_id, state=state, reason=reason, error_m=error,
+                         duration_s=duration, rules=rules)
+
+    # -- the 100 Hz loop ------------------------------------------------------------------------
+    def tick(self, now_s: float) -> Tick | None:
+        """One period at `now_s` [s, monotonic]: advance the active execution, send its setpoint and any status change."""
+        with self._lock:
+            return self._tick(now_s)
+
+    def _tick(self, now_s: float) -> Tick | None:
+        execution, state = self._active, self._state
+        if execution is None:
+            return None
+        origin = self._goals.get(execution.goal_id, ({}, None))[1]
+        tick = execution.tick(now_s, state)
+        if tick.started:
+            self.status.send(origin_stamp_s=origin, goal_id=execution.goal_id, state="executing",
+                             reason=f"streaming {len(execution.trajectory.times_s)} setpoints at 100 Hz")
+        if tick.setpoint is not None:
+            sp = tick.setpoint
+            self.command.send(origin_stamp_s=origin, robot="jaco2", names=JACO2_JOINTS, positions=tuple(sp.position.tolist()),
+                              velocities=tuple(sp.velocity.tolist()))
+        if tick.outcome is not None:
+            out = tick.outcome
+            self._active = None
+            self.node.detail["active_goal"] = None
+            self._finish(execution, out.state, out.reason, out.error_m, out.duration_s)
+            log.info("goal %s %s: %s", execution.goal_id, out.state, out.reason)
+        return tick
+
+    def close(self) -> None:
+        """Drop the planner now: the node's reference cycles would keep Ruckig's objects alive until
+        interpreter exit, where nanobind reports them as leaks."""
+        with self._lock:
+            self._active = None
+        self.planner = None  # type: ignore[assignment]
+
+    def run(self) -> None:
+        """Tick every planner period on absolute deadlines until the node stops.
+
+        Each tick is evaluated at its nominal deadline, so on schedule the k-th setpoint of a
+        trajectory is exactly its k-th sample whatever the sleep jitter; a tick late by more than
+        a period moves the schedule to now (samples are skipped, never sent in a burst).
+        """
+        period = self.planner.settings.dt_s
+        deadline = time.monotonic()
+        while not self.node.stopping:
+            self.tick(deadline)
+            deadline += period
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                self.node.wait(delay)
+            elif delay < -period:
+                deadline = time.monotonic()
+
+
+def main(settings: Settings) -> None:
+    with service_node(CONTRACT, settings) as node:
+        service = TrajectoryPlanning(node, settings)
+        node.subscribe("jaco2/state", service.on_state)
+        node.subscribe("jaco2/waypoints", service.on_waypoints, on_reject=service.on_garbage)
+        node.ready()
+        service.run()
+    service.close()  # after the node has stopped its input threads

@@ -1,0 +1,182 @@
+"""Reach a point with the Jaco2: send a goal, follow it through the stack, print what happened.
+
+Exit status: 0 reached (end-effector error measured in physics ≤ tolerance), 1 executed but not
+reached, 2 rejected (by policy-inference or trajectory-planning, with the reason), 3 no answer
+(a service is not running, or the timeout passed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import threading
+import time
+import uuid
+
+import numpy as np
+import zenoh
+
+from shared import codec
+from shared.cli.busclient import open_client
+from shared.errors import DecodeError
+from shared.keys import Keys
+from shared.messages import GoalStatus, JointWaypoints, ReachGoal, RobotState
+from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
+
+REACHED, NOT_REACHED, REJECTED, NO_ANSWER = 0, 1, 2, 3
+NEEDED = ("policy-inference", "trajectory-planning")
+HUMAN_RULES = ("angles_ok", "omega_ok", "order_ok", "beta_ok")
+SUBSCRIBE_SETTLE_S = 0.3  # let the router learn our subscriptions before the goal goes out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("x", type=float, help="target x in the Jaco2 base frame [m]")
+    p.add_argument("y", type=float, help="target y [m]")
+    p.add_argument("z", type=float, help="target z [m] (the table top is z = 0)")
+    p.add_argument("--timeout", type=float, default=60.0, help="give up after this many seconds (default 60)")
+    p.add_argument("--tolerance", type=float, default=0.01, help="success radius [m] (default 0.01)")
+    p.add_argument("--goal-id", default=None, help="id of the goal (default: a fresh random one)")
+
+
+class _Follower:
+    """Collects, for one goal id, its status and waypoints, and the latest arm state."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, goal_id: str) -> None:
+        self.goal_id = goal_id
+        self.events: queue.Queue = queue.Queue()
+        self._state: tuple[float, RobotState] | None = None
+        self._lock = threading.Lock()
+        self._subs = [
+            session.declare_subscriber(keys.topic("jaco2/goal_status"), self._mine(GoalStatus)),
+            session.declare_subscriber(keys.topic("jaco2/waypoints"), self._mine(JointWaypoints)),
+            session.declare_subscriber(keys.topic("jaco2/state"), self._on_state),
+        ]
+
+    def _mine(self, model):
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                message = codec.decode(sample.payload.to_bytes(), model)
+            except DecodeError:
+                return  # someone else's garbage on a shared key: not this goal's business
+            if message.goal_id == self.goal_id:
+                self.events.put(message)
+        return on_sample
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        try:
+            state = codec.decode(sample.payload.to_bytes(), RobotState)
+        except DecodeError:
+            return
+        with self._lock:
+            self._state = (time.monotonic(), state)
+
+    def state_after(self, t: float, timeout_s: float) -> RobotState | None:
+        """The first arm state received after monotonic time `t` (waits up to `timeout_s`)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                got = self._state
+            if got is not None and got[0] > t:
+                return got[1]
+            time.sleep(0.01)
+        return None
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+
+
+def _rules_line(rules: dict[str, bool]) -> str:
+    if not rules:
+        return "rules: not reported"
+    def names(suffix: str) -> str:
+        held = [r for r in HUMAN_RULES if rules.get(f"{r}_{suffix}")]
+        return ", ".join(held) if held else "none"
+    return (f"rules held at the end: {names('at_end')}; kept once held: {names('kept')}; "
+            f"at every step: {names('every_step')}")
+
+
+def measured_error(state: RobotState, goal: np.ndarray) -> float:
+    """End-effector distance [m] to `goal`, forward kinematics of the state's joint angles."""
+    q = np.array([dict(zip(state.names, state.positions))[n] for n in JACO2_JOINTS])
+    return float(np.linalg.norm(Jaco2Kinematics().points(q).end_effector - goal))
+
+
+def _alive(session: zenoh.Session, keys: Keys, service: str) -> bool:
+    return any(r.ok for r in session.liveliness().get(f"{keys.root}/service/{service}/*", timeout=2.0))
+
+
+def run(args: argparse.Namespace) -> int:
+    keys = Keys(args.root)
+    goal_id = args.goal_id or uuid.uuid4().hex[:8]
+    target = np.array([args.x, args.y, args.z])
+    try:
+        goal = ReachGoal.build(source="mimic-cli", goal_id=goal_id, position_base=tuple(target.tolist()),
+                               tolerance_m=args.tolerance)
+    except ValueError as exc:
+        print(f"mimic reach: invalid goal: {exc}")
+        return REJECTED
+    with open_client(args.router) as session:
+        missing = [s for s in NEEDED if not _alive(session, keys, s)]
+        if missing:
+            print(f"mimic reach: {', '.join(missing)} not running under {keys.root!r} at {args.router}; start the stack (`mimic up`)")
+            return NO_ANSWER
+        if not _alive(session, keys, "simulation-jaco2"):
+            print("mimic reach: note: no simulation-jaco2 is running; the motion can only be executed by a real arm")
+        follower = _Follower(session, keys, goal_id)
+        try:
+            time.sleep(SUBSCRIBE_SETTLE_S)
+            publisher = session.declare_publisher(keys.topic("jaco2/goal"), encoding=zenoh.Encoding(codec.encoding_of(ReachGoal)))
+            publisher.put(codec.encode(goal))
+            print(f"goal {goal_id}: reach ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in the Jaco2 base frame, "
+                  f"tolerance {100 * args.tolerance:.2f} cm")
+            code = _follow(follower, target, args)
+            publisher.undeclare()
+            return code
+        finally:
+            follower.close()
+
+
+def _follow(follower: _Follower, target: np.ndarray, args: argparse.Namespace) -> int:
+    deadline = time.monotonic() + args.timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            print(f"mimic reach: no final status within {args.timeout:.0f} s")
+            return NO_ANSWER
+        try:
+            event = follower.events.get(timeout=min(left, 0.5))
+        except queue.Empty:
+            continue
+        if isinstance(event, JointWaypoints):
+            steps = len(event.matrix()) - 1
+            print(f"planned by {event.header.source}: {steps} policy steps, predicted error "
+                  f"{100 * event.predicted_error_m:.2f} cm; {_rules_line(event.rules)}")
+        elif event.state == "planned":
+            print(f"timed by {event.header.source}: {event.reason}")
+        elif event.state == "rejected":
+            print(f"rejected by {event.header.source}: {event.reason}")
+            return REJECTED
+        elif event.state == "executing":
+            print(f"executing: {event.reason}")
+        elif event.state in ("succeeded", "failed"):
+            return _report(follower, target, event, args)
+
+
+def _report(follower: _Follower, target: np.ndarray, status: GoalStatus, args: argparse.Namespace) -> int:
+    print(f"{status.state} ({status.header.source}): {status.reason}")
+    state = follower.state_after(time.monotonic(), timeout_s=1.0)
+    duration = f"{status.duration_s:.2f} s" if status.duration_s is not None else "unknown"
+    if state is None:
+        if status.error_m is None:
+            print("executed: no jaco2/state to measure the reach from")
+            return NOT_REACHED
+        error, how = status.error_m, "as measured by trajectory-planning"
+    else:
+        error, how = measured_error(state, target), f"forward kinematics of {state.header.source}'s joint state"
+    print(f"executed in physics: final end-effector error {100 * error:.2f} cm ({how}), duration {duration}")
+    if status.state == "succeeded" and error <= args.tolerance:
+        print("reached")
+        return REACHED
+    print(f"not reached (tolerance {100 * args.tolerance:.2f} cm)")
+    return NOT_REACHED
