@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from services.motion_mapping import euler, ga_lvvj, head_hands
+from services.motion_mapping.circle_limits import CircleLimits
 from services.motion_mapping.locomotion import LocomotionLoop, LocomotionStep
 from services.motion_mapping.mode_switch import ModeChange, ModeSwitch, ModeSwitchSettings, SupportMode
 from shared.skeleton import JOINT_INDEX, N_JOINTS, HandState, SkeletonSequence, TrackingState
@@ -43,6 +44,9 @@ for _i, _c in enumerate(CHAIN_NAMES):
     _CHAIN_MASK[_i, _CHAIN_COLS[_i]] = True
 _LEG_COLS = np.array([_T[j] for j in ga_lvvj.LEG_L + ga_lvvj.LEG_R])
 _EULER_COLS = np.array([_T[j] for j in euler.JOINTS])
+#: GA-LVVJ angles computed on the full circle (atan2 over 2π), limited by CircleLimits, not a clip
+CIRCLE_JOINTS = ("LShoulderPitch", "LElbowYaw", "RShoulderPitch", "RElbowYaw", "LHipRoll", "RHipRoll")
+_CIRCLE_COLS = np.array([_T[j] for j in CIRCLE_JOINTS])
 _MODE_PTS = np.array([JOINT_INDEX[p] for p in ("SpineBase", "HipLeft", "HipRight", "FootLeft", "FootRight")])
 
 
@@ -123,10 +127,19 @@ class MotionMapper:
         self._lohi = ga_lvvj.limits_array(self.limits)
         self._lo = np.array([self.limits.get(n, (-np.inf, np.inf))[0] for n in TARGET_JOINTS])
         self._hi = np.array([self.limits.get(n, (-np.inf, np.inf))[1] for n in TARGET_JOINTS])
+        # GA-LVVJ's circular angles are left unclipped by _raw and limited in _advance (with memory)
+        self._lo_raw, self._hi_raw = self._lo.copy(), self._hi.copy()
+        self._circle = None
+        if settings.method == "ga_lvvj":
+            self._lo_raw[_CIRCLE_COLS], self._hi_raw[_CIRCLE_COLS] = -np.inf, np.inf
+            self._circle = CircleLimits(self._lo[_CIRCLE_COLS], self._hi[_CIRCLE_COLS])
+        self._lohi_raw = (self._lo_raw[:14], self._hi_raw[:14])
         self.reset()
 
     def reset(self) -> None:
         self._last = initial_posture(self.limits)
+        if self._circle is not None:
+            self._circle.reset()
         self._modes = ModeSwitch(self.settings.mode)
         self._loco = LocomotionLoop(self.settings.mode.locomotion)
 
@@ -137,9 +150,9 @@ class MotionMapper:
         out = np.full(lead + (len(TARGET_JOINTS),), np.nan)
         if self.settings.method == "ga_lvvj":
             if positions.ndim == 2:
-                out[:14] = ga_lvvj.ga_lvvj_frame(positions, self._lohi, self.settings.ga)
+                out[:14] = ga_lvvj.ga_lvvj_frame(positions, self._lohi_raw, self.settings.ga)
             else:
-                out[..., :14] = ga_lvvj.ga_lvvj(positions, self._lohi, self.settings.ga)
+                out[..., :14] = ga_lvvj.ga_lvvj(positions, self._lohi_raw, self.settings.ga)
         else:
             out[..., _EULER_COLS] = euler.euler_angles(positions, self.settings.up)
         out[..., _T["HeadYaw"]], out[..., _T["HeadPitch"]] = head_hands.head_angles(positions, face)
@@ -149,7 +162,7 @@ class MotionMapper:
             keep[_EULER_COLS] = False
             np.clip(out, np.where(keep, self._lo, -np.inf), np.where(keep, self._hi, np.inf), out=out)
         else:
-            np.clip(out, self._lo, self._hi, out=out)
+            np.clip(out, self._lo_raw, self._hi_raw, out=out)
         return out
 
     def _raw_frame(self, positions: np.ndarray, face: np.ndarray | None) -> np.ndarray:
@@ -157,9 +170,9 @@ class MotionMapper:
         if self.settings.method != "ga_lvvj" or face is not None:
             return self._raw(positions, face)
         P = positions.tolist()
-        row = ga_lvvj.ga_lvvj_frame(P, self._lohi, self.settings.ga)
+        row = ga_lvvj.ga_lvvj_frame(P, self._lohi_raw, self.settings.ga)
         pitch, lw, rw = head_hands.head_pitch_wrist_yaw_frame(P)
-        return np.clip(np.array(row + [0.0, pitch, lw, rw, np.nan, np.nan]), self._lo, self._hi)
+        return np.clip(np.array(row + [0.0, pitch, lw, rw, np.nan, np.nan]), self._lo_raw, self._hi_raw)
 
     def _valid(self, positions: np.ndarray, tracking: np.ndarray | None) -> np.ndarray:
         """(..., 25) bool: the point may be used."""
@@ -173,6 +186,10 @@ class MotionMapper:
         bad_pt = ~point_ok
         chain_ok = ~((_CHAIN_PTS & bad_pt).any(axis=1) | (_CHAIN_MASK & np.isnan(raw)).any(axis=1))
         fresh = _CHAIN_MASK[chain_ok].any(axis=0)
+        if self._circle is not None:  # held chains are neither limited nor remembered (NaN)
+            raw = raw.copy()
+            circ = np.where(fresh[_CIRCLE_COLS], raw[_CIRCLE_COLS], np.nan)
+            raw[_CIRCLE_COLS] = self._circle(circ.tolist())
         row = np.where(fresh, raw, self._last)
         held = [name for name, ok in zip(CHAIN_NAMES, chain_ok.tolist()) if not ok]
         neglected: tuple[str, ...] = ()
