@@ -18,7 +18,8 @@ NaoSkeleton.pose(measured joints, measured torso orientation); "map" is the mapp
 upright (mapping only, no physics). Phases by the mapper's mode: D double, S single (left/right),
 W walking. Mode switches: the mapper's changes on the noised stream; "false" ones have no change
 (same previous -> new) within +-3 frames on the clean stream. "robot" counts the controller's
-single-support entries. CoM margin: the physical CoM's distance inside the physical support
+single-support entries; "robot walking": share of the judged frames the gait generator was walking,
+"not walking": WBF/LLF over the other frames (the robot imitating). CoM margin: the physical CoM's distance inside the physical support
 polygon [m] (negative: outside) and the QP model's, outside walking (a ZMP gait moves the CoM
 outside the stance foot on purpose). "qp" (json only): Theta_S posed in the QP model's torso
 orientation, to split the loss between the QP and the servos. QP p50/p99: solve time per control period
@@ -180,13 +181,20 @@ def summarise(res: dict) -> dict:
            "qp_margin_min_m": min(res["qp_margin"]) if res["qp_margin"] else None,
            "qp_p50_ms": float(np.percentile(res["solve_ms"], 50)) if res["solve_ms"] else None,
            "qp_p99_ms": float(np.percentile(res["solve_ms"], 99)) if res["solve_ms"] else None,
-           "wall_s": res["wall_s"], "phases": {}}
+           "wall_s": res["wall_s"], "phases": {}, "robot_phases": {}}
     for ph in ("D", "S", "W", "all"):
         fr = [f for f in res["frames"] if ph == "all" or f["phase"] == ph]
         if fr:
             out["phases"][ph] = {"n": len(fr), **{k: float(np.mean([f[k] for f in fr])) for k in ("wbf", "llf", "map_wbf", "map_llf", "qp_wbf", "qp_llf") if k in fr[0]},
                               "wbf_links": np.mean([f["wbf_links"] for f in fr], axis=0).round(3).tolist(),
                               "map_wbf_links": np.mean([f["map_wbf_links"] for f in fr], axis=0).round(3).tolist()}
+    walking = [f for f in res["frames"] if f.get("robot_phase") == "walk"]
+    out["robot_walk_frac"] = len(walking) / len(res["frames"]) if res["frames"] else None
+    for name, sel in (("standing", lambda f: f.get("robot_phase") not in (None, "walk")), ("walking", lambda f: f.get("robot_phase") == "walk")):
+        fr = [f for f in res["frames"] if sel(f)]
+        if fr:
+            out["robot_phases"][name] = {"n": len(fr), "wbf": float(np.mean([f["wbf"] for f in fr])),
+                                         "llf": float(np.mean([f["llf"] for f in fr]))}
     return out
 
 
@@ -197,7 +205,7 @@ def _cell(ph: dict, key: str) -> str:
 def print_table(clip: str, switches: int, false: int, results: dict[str, dict]) -> None:
     print(f"\n{clip}: mapper mode switches {switches} (false {false})")
     print(f"  {'run':<7} {'fall':>4} {'judged':>9} {'robotS':>6} {'D wbf/llf (n)':>20} {'S wbf/llf (n)':>20} "
-          f"{'W wbf/llf (n)':>20} {'all wbf/llf':>12} {'map all':>12} {'CoM min phys/QP [mm]':>21} {'QP p50/p99 [ms]':>16}")
+          f"{'W wbf/llf (n)':>20} {'all wbf/llf':>12} {'robot walking':>13} {'not walking wbf/llf':>19} {'map all':>12} {'CoM min phys/QP [mm]':>21} {'QP p50/p99 [ms]':>16}")
     for label, s in results.items():
         cells = []
         for ph in ("D", "S", "W"):
@@ -206,25 +214,33 @@ def print_table(clip: str, switches: int, false: int, results: dict[str, dict]) 
         a = s["phases"].get("all")
         allc = f"{a['wbf']:.3f}/{a['llf']:.3f}" if a else "–"
         mapc = f"{a['map_wbf']:.3f}/{a['map_llf']:.3f}" if a else "–"
+        walkc = f"{100 * s['robot_walk_frac']:.0f} %" if s.get("robot_walk_frac") is not None else "–"
+        st = s.get("robot_phases", {}).get("standing")
+        stc = f"{st['wbf']:.3f}/{st['llf']:.3f}" if st else "–"
         fall = "0" if not s["falls"] else f"1@{s['fell_at_s']:.1f}"
         com = f"{1e3 * s['phys_margin_min_m']:.1f}" if s["phys_margin_min_m"] is not None else "–"
         com += f"/{1e3 * s['qp_margin_min_m']:.1f}" if s["qp_margin_min_m"] is not None else "/–"
         qp = f"{s['qp_p50_ms']:.2f}/{s['qp_p99_ms']:.2f}" if s["qp_p50_ms"] is not None else "–"
         print(f"  {label:<7} {fall:>4} {s['frames_judged']:>4}/{s['frames']:<4} {s['robot_singles']:>6} {cells[0]:>20} "
-              f"{cells[1]:>20} {cells[2]:>20} {allc:>12} {mapc:>12} {com:>21} {qp:>16}")
+              f"{cells[1]:>20} {cells[2]:>20} {allc:>12} {walkc:>13} {stc:>19} {mapc:>12} {com:>21} {qp:>16}")
+
+
+def _replace(obj, path: list[str], value: float):
+    """obj with the (nested) dataclass field at path set to value."""
+    head = path[0]
+    if len(path) == 1:
+        return dataclasses.replace(obj, **{head: value})
+    return dataclasses.replace(obj, **{head: _replace(getattr(obj, head), path[1:], value)})
 
 
 def _settings(solver: str, items: list[str]) -> BalanceSettings:
-    """BalanceSettings with FIELD=VALUE overrides; "group.field" reaches a nested settings group (gait, transitions)."""
-    top: dict[str, float] = {}
-    nested: dict[str, dict[str, float]] = {}
+    """BalanceSettings with FIELD=VALUE overrides; dotted names reach nested settings groups
+    (transitions.settle_s, gait.footsteps.max_step_x_m, qp.leg_velocity_scale)."""
+    settings = BalanceSettings(qp=QpSettings(solver=solver))
     for item in items:
         key, value = item.split("=", 1)
-        group, _, name = key.rpartition(".")
-        (nested.setdefault(group, {}) if group else top)[name] = float(value)
-    base = BalanceSettings()
-    groups = {g: dataclasses.replace(getattr(base, g), **kv) for g, kv in nested.items()}
-    return BalanceSettings(qp=QpSettings(solver=solver), **top, **groups)
+        settings = _replace(settings, key.split("."), float(value))
+    return BalanceSettings(**{f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)})
 
 
 def main() -> int:
@@ -238,7 +254,7 @@ def main() -> int:
     parser.add_argument("--no-bypass", action="store_true", help="skip the bypass baseline")
     parser.add_argument("--json", default=None, help="write the summaries here")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                        help="override BalanceSettings fields (floats), e.g. target_gain=0.3 or gait.single_s=0.5")
+                        help="override BalanceSettings fields (floats), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
     args = parser.parse_args()
     settings = _settings(args.solver, args.set)
     noise = NoiseSettings(jitter_m=0.006, leap_rate=0.005)

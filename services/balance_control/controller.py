@@ -35,6 +35,7 @@ class BalanceSettings:
     (distance / polygon_time_s), so it slows down smoothly (no jerk that tips the real robot);
     com_time_s: time constant of the CoM tasks' feedback [s]; com_speed cap [m/s] of CoM motion toward a (shrunk) polygon it is outside of;
     max_com_speed / max_walk_com_speed [m/s] (and qp.max_base_rate) keep motion quasi-static
+    (max_walk_com_speed applies while the CoM follows a planned path: walking, the transition shift)
     (seed 2 §5 treats imitation as quasi-static: faster motion topples the robot in physics even
     with the static CoM inside the polygon); droop_compensation: add the static gravity torque /
     servo kp to each setpoint (position servos sag under load; NAO's hip roll by ~2 deg on one leg);
@@ -42,7 +43,9 @@ class BalanceSettings:
     support) their target rates and weights ramp up over this time [s]: a leg that snapped back to
     its target at full rate rocks the support foot onto an edge in physics;
     walk_arm_speed: cap [rad/s] on the arms' target rates while walking (the ZMP gait models a
-    point mass: arms swung at full speed while walking toppled the NAO in the dance_a clip).
+    point mass: arms swung at full speed while walking toppled the NAO in the dance_a clip);
+    walk_settle_s: a queued walk starts once the robot has stood in double support this long [s]
+    (a walk started in the period the free foot touched down toppled the NAO in the punch clip).
     """
 
     dt_s: float = 0.01
@@ -61,6 +64,7 @@ class BalanceSettings:
     hold_leg_weight: float = 0.1
     leg_blend_s: float = 2.0
     walk_arm_speed: float = 2.0
+    walk_settle_s: float = 0.3
     droop_compensation: bool = True
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
@@ -73,6 +77,8 @@ class BalanceSettings:
             raise ModelError("BalanceSettings: target_gain, foot_gain and task_gain must lie in (0, 1]")
         if not self.walk_arm_speed > 0:
             raise ModelError(f"BalanceSettings: walk_arm_speed must be > 0 [rad/s], got {self.walk_arm_speed}")
+        if not self.walk_settle_s >= 0:
+            raise ModelError(f"BalanceSettings: walk_settle_s must be >= 0 [s], got {self.walk_settle_s}")
         if not self.leg_blend_s > 0:
             raise ModelError(f"BalanceSettings: leg_blend_s must be > 0 [s], got {self.leg_blend_s}")
 
@@ -174,6 +180,7 @@ class BalanceController:
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
         self.gait, self.pending, self.initialized = None, None, True
         self._leg_blend = 1.0
+        self._double_s = self.settings.walk_settle_s  # standing since the reset: a walk may start at once
 
     @property
     def stable_pose(self) -> np.ndarray:
@@ -235,7 +242,7 @@ class BalanceController:
         if walk is not None:
             self.pending = WalkCommand(*walk)
         if self.gait is None and self.pending is not None:
-            if self.machine.phase == Phase.DOUBLE:
+            if self.machine.phase == Phase.DOUBLE and self._double_s >= self.settings.walk_settle_s - 1e-9:
                 self._start_walk(self.pending)
                 self.pending = None
             else:
@@ -265,6 +272,7 @@ class BalanceController:
         if self.gait is not None and self.gait.done(self._k):
             self.gait = None
             self.machine.phase = Phase.DOUBLE
+        self._double_s = self._double_s + self.settings.dt_s if plan.phase == Phase.DOUBLE else 0.0
         sides = plan.polygon or plan.fixed
         com = qp.com()
         margin = self.feet.polygon(d, sides).distance_inside(com)
@@ -277,13 +285,25 @@ class BalanceController:
 
     def _droop(self, support: tuple[str, ...]) -> np.ndarray:
         """Setpoint offsets tau / kp [rad] that make the servos hold Theta_S under the static gravity
-        load, the feet's wrenches taken as the min-norm solution of the base's equilibrium."""
+        load. The feet's wrenches balance the base; on two feet each one's share of the load
+        follows the CoM's place between the soles (lever rule), so the load moves onto the support
+        leg as the CoM shifts over it, and a foot just set down takes its load as the CoM comes
+        back (an even split made the landing leg push the body off the stance foot in physics)."""
         m, d, qp = self.model, self.qp.data, self.qp
         bias = np.zeros(m.nv)
         mujoco.mj_rne(m, d, 0, bias)  # qvel = 0 in the QP model: gravity only
         J = np.vstack([qp.site_jacobian(self._site[s]) for s in support])
         b = slice(qp.base_dof, qp.base_dof + 6)
-        wrench = np.linalg.lstsq(J[:, b].T, bias[b], rcond=None)[0]
+        scale = np.ones(J.shape[0])
+        if len(support) == 2:
+            a, c = (self.feet.sole_center(d, s)[:2] for s in support)
+            axis = c - a
+            x = float(np.clip((qp.com()[:2] - a) @ axis / max(float(axis @ axis), 1e-9), 0.0, 1.0))
+            share = np.array([1.0 - x, x])
+            scale = np.repeat(np.maximum(share, 0.02), 6)
+        # wrench = scale * u with u of least norm: a foot's wrench grows with its share
+        u = np.linalg.lstsq((J[:, b].T * scale), bias[b], rcond=None)[0]
+        wrench = scale * u
         tau = (bias - J.T @ wrench)[qp.dof]
         tau[self._lhyp] += tau[self._rhyp]  # one motor drives both (the equality transmits the rest)
         return tau[self._act] / self._kp
@@ -363,7 +383,8 @@ class BalanceController:
         ineqs: list[Inequality] = []
         cap = s.com_speed
         jxy = qp.com_jacobian()[:2]
-        vmax = s.max_walk_com_speed if plan.phase == Phase.WALK else s.max_com_speed
+        # a planned CoM path (ZMP gait, transition shift) carries its own speed profile
+        vmax = s.max_walk_com_speed if (plan.phase == Phase.WALK or plan.com_velocity is not None) else s.max_com_speed
         ineqs.append(Inequality(np.vstack([jxy, -jxy]), np.full(4, vmax)))
         # fixed row counts (polygon padded to POLYGON_ROWS, a clearance row always) keep the QP's
         # shape constant within a support mode, so the OSQP back end reuses its set-up solver.

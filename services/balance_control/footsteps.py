@@ -33,11 +33,15 @@ class FootstepSettings:
     """Attributes: max_step_x_m / max_step_y_m / max_step_yaw_rad: largest change of one foot's
     placement in one step (forward, sideways, turn); stance_width_m: sole-site distance of the feet;
     min_width_m: the swing foot never lands closer than this to the stance foot, sideways;
-    max_command: largest accepted |dx|, |dy| [m] and |dtheta| [rad] of one command."""
+    max_command: largest accepted |dx|, |dy| [m] and |dtheta| [rad] of one command.
+    The swing foot lands at most max_step_x_m / 2 ahead of the stance foot (NAOqi's MaxStepX
+    default 0.04 m), the feet at most stance_width_m + max_step_y_m / 2 apart (0.12 m; NAOqi's
+    MaxStepY 0.14 m: 0.06 toppled the NAO sideways in physics at 0.7 s per step) and turned by at
+    most max_step_yaw_rad / 2 to each other (NAOqi's MaxStepTheta 0.4 rad)."""
 
-    max_step_x_m: float = 0.05
+    max_step_x_m: float = 0.08
     max_step_y_m: float = 0.04
-    max_step_yaw_rad: float = 0.3
+    max_step_yaw_rad: float = 0.4
     stance_width_m: float = 0.1
     min_width_m: float = 0.1
     max_command: tuple[float, float, float] = (1.0, 0.5, math.pi)
@@ -48,6 +52,25 @@ def wrap(angle: float) -> float:
     return float(math.atan2(math.sin(angle), math.cos(angle)))
 
 
+def _increments(cmd: np.ndarray, settings: FootstepSettings) -> int:
+    """Fewest equal increments of the body frame that keep each within the step limits: half of
+    max_step_x_m / max_step_y_m along / across the heading at that increment (the heading turns
+    while the body moves on a straight line, so a forward command becomes sideways motion for the
+    feet after a quarter turn) and half of max_step_yaw_rad."""
+    half = np.array([settings.max_step_x_m, settings.max_step_y_m]) / 2
+    n = int(max(math.ceil(abs(cmd[0]) / half[0] - 1e-9), math.ceil(abs(cmd[1]) / half[1] - 1e-9),
+                math.ceil(abs(cmd[2]) / (settings.max_step_yaw_rad / 2) - 1e-9)))
+    if n == 0 or abs(cmd[2]) < 1e-9:
+        return n
+    while True:
+        yaws = cmd[2] * np.arange(n + 1) / n  # headings relative to the start, at each increment's ends
+        c, s = np.cos(yaws), np.sin(yaws)
+        local = np.column_stack([c * cmd[0] + s * cmd[1], -s * cmd[0] + c * cmd[1]]) / n
+        if np.all(np.abs(local) <= half + 1e-9):
+            return n
+        n += 1
+
+
 def plan_footsteps(
     left: Footstep, right: Footstep, command: WalkCommand, settings: FootstepSettings = FootstepSettings()
 ) -> list[Footstep]:
@@ -55,7 +78,8 @@ def plan_footsteps(
 
     The body frame (feet midpoint, mean heading) moves in N equal increments; step i puts one foot
     at increment i, so each foot advances up to two increments per step and passes the other
-    (sideways, the trailing foot stops at min_width_m). A last step brings the feet together.
+    (sideways, the trailing foot stops at min_width_m). A last step brings the feet together (two
+    when the one before it was pushed out by min_width_m).
     The first step is taken by the foot on the side of the sideways motion (or of the turn).
 
     Raises:
@@ -68,11 +92,7 @@ def plan_footsteps(
     mid0 = np.array([(left.x + right.x) / 2, (left.y + right.y) / 2])
     c0, s0 = math.cos(yaw0), math.sin(yaw0)
     disp = np.array([c0 * cmd[0] - s0 * cmd[1], s0 * cmd[0] + c0 * cmd[1]])
-    n = int(max(
-        math.ceil(abs(cmd[0]) / (settings.max_step_x_m / 2) - 1e-9),
-        math.ceil(abs(cmd[1]) / (settings.max_step_y_m / 2) - 1e-9),
-        math.ceil(abs(cmd[2]) / (settings.max_step_yaw_rad / 2) - 1e-9),
-    ))
+    n = _increments(cmd, settings)
     if n == 0:
         return []
     lead = "left" if (cmd[1] > 1e-9 or (abs(cmd[1]) <= 1e-9 and cmd[2] >= 0)) else "right"
@@ -100,4 +120,13 @@ def plan_footsteps(
         side = "right" if side == "left" else "left"
     feet[side] = place(side, n)
     steps.append(feet[side])
+    # the foot placed last in the loop may have been pushed out by min_width_m (a sideways step
+    # while turning): put it at its place in the final frame, next to the other (at most twice)
+    for _ in range(2):
+        side = "right" if side == "left" else "left"
+        goal = place(side, n)
+        if math.hypot(goal.x - feet[side].x, goal.y - feet[side].y) < 1e-6:
+            break
+        feet[side] = goal
+        steps.append(goal)
     return steps

@@ -19,11 +19,14 @@ class GaitSettings:
     """Attributes (times [s], lengths [m]): single_s / double_s per step; start_s / end_s double support
     before the first and after the last step; step_height_m swing apex; swing_speed cap [m/s] of the
     swing-foot feedback; footsteps, preview: their settings (preview's dt and CoM height are set by the gait).
-    single_s 0.6 rather than 0.5: with 0.5 the NAO fell 3.5 s into the 1 m walk of the DeepMimic walk
-    clip (scripts/bench_imitation_inprocess.py, noise seed 0); 0.6 walked it on every seed tried."""
+    0.5 s + 0.2 s per step (1.4 Hz; NAOqi walks at up to ~2 Hz) with the 4 cm steps of
+    FootstepSettings: 1 m in ~20 s. It needs qp.leg_velocity_scale 0.6: at 0.4 the swing foot's
+    equality became infeasible (knee rate at its cap), the QP held and the NAO fell (8 cm foot
+    strides, 1 m walk). 0.45 s + 0.15 s walked the long test walks but, tried together with faster
+    arms (qp.upper_velocity_scale 0.8), fell on punch and dance_a in scripts/bench_imitation_inprocess.py."""
 
-    single_s: float = 0.6
-    double_s: float = 0.25
+    single_s: float = 0.5
+    double_s: float = 0.2
     start_s: float = 0.8
     end_s: float = 1.0
     step_height_m: float = 0.02

@@ -21,7 +21,7 @@ Formulation, solved once per control period dt (10 ms by default):
   mode's support polygon shrunk by its margin (d_i: the CoM ground projection's distance to
   the shrunk edge [m]; 8 rows, a hull of two soles has at most 8 edges), and a free foot's
   clearance above the floor in single support;
-* bounds: joint rates within velocity_scale x vendor vmax and a damper toward the position
+* bounds: joint rates within velocity_scale x vendor vmax (leg / upper-body scales apart) and a damper toward the position
   limits, (qmin - q) limit_gain / dt <= theta_dot <= (qmax - q) limit_gain / dt; base rate
   bounds max_base_rate.
 
@@ -92,6 +92,11 @@ class QpSettings:
     base_weight: cost weight on the base twist (small: the base moves as the feet constraints need).
     limit_gain: fraction of the distance to a joint limit that one period may cover.
     velocity_scale: fraction of the vendor maximum joint speed allowed.
+    leg_velocity_scale / upper_velocity_scale: the same for the leg joints (hips, knees, ankles)
+        and for the others (head, arms, hands); None: velocity_scale. Legs 0.6: the gait's swing
+        foot needs it (see gait.GaitSettings); upper body 0.4: 0.6 or 0.8 made the arms faster but
+        lowered WBF on punch and brought the CoM to or past the polygon edge on kick/dance_a
+        (scripts/bench_imitation_inprocess.py, noise seeds 0-2; 0.8 fell on punch).
     limit_margin_rad: joint limits are kept this far inside the model's range [rad].
     solver: back end, see solver.SOLVERS ("osqp" by default).
     eps: OSQP absolute and relative tolerance (1e-4 is 1.5x fewer iterations but leaves errors of
@@ -105,6 +110,8 @@ class QpSettings:
     base_weight: float = 1e-4
     limit_gain: float = 0.5
     velocity_scale: float = 0.4
+    leg_velocity_scale: float | None = 0.6
+    upper_velocity_scale: float | None = None
     limit_margin_rad: float = 0.005
     solver: str = "osqp"
     eps: float = 1e-5
@@ -113,8 +120,9 @@ class QpSettings:
     max_base_rate: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (0 < self.dt_s <= 0.05) or not (0 < self.limit_gain <= 1) or not (0 < self.velocity_scale <= 1):
-            raise ModelError("QpSettings: need 0 < dt_s <= 0.05 s, 0 < limit_gain <= 1, 0 < velocity_scale <= 1")
+        scales = [self.velocity_scale] + [x for x in (self.leg_velocity_scale, self.upper_velocity_scale) if x is not None]
+        if not (0 < self.dt_s <= 0.05) or not (0 < self.limit_gain <= 1) or not all(0 < x <= 1 for x in scales):
+            raise ModelError("QpSettings: need 0 < dt_s <= 0.05 s, 0 < limit_gain <= 1, 0 < velocity scales <= 1")
         if self.solver not in SOLVERS:
             raise ModelError(f"unknown QP solver {self.solver!r}; valid choices: {', '.join(SOLVERS)}")
 
@@ -148,7 +156,10 @@ class WholeBodyQp:
         m = settings.limit_margin_rad
         self.qmin = np.array([lim[n][0] for n in NAO_JOINTS]) + m
         self.qmax = np.array([lim[n][1] for n in NAO_JOINTS]) - m
-        self.vmax = np.array([vmax[n] for n in NAO_JOINTS]) * settings.velocity_scale
+        leg = np.array([any(k in n for k in ("Hip", "Knee", "Ankle")) for n in NAO_JOINTS])
+        scale = np.where(leg, settings.leg_velocity_scale or settings.velocity_scale,
+                         settings.upper_velocity_scale or settings.velocity_scale)
+        self.vmax = np.array([vmax[n] for n in NAO_JOINTS]) * scale
         self._hyp = (NAO_JOINTS.index("LHipYawPitch"), NAO_JOINTS.index("RHipYawPitch"))
         self._jp, self._jr = np.zeros((3, self.nv)), np.zeros((3, self.nv))
         self._last: np.ndarray | None = None

@@ -1,7 +1,19 @@
 """Support-mode state machine (seed 1 Fig. 3, Table 2) and the transition motions of seed 2 §4.2 and §4.4.
 
 double -> single: shift the CoM over the supporting foot with both feet fixed, then lift the free
-foot; single -> double: set the free foot parallel to the ground (over its landing place), then
+foot. The shift follows a minimum-jerk (quintic) CoM path from where the CoM is to the support
+sole's centre, fed forward to the QP, over the shortest time whose cart-table ZMP excursion
+(h/g times the path's peak acceleration) stays within shift_zmp_m: ~0.62 s for the NAO's 5 cm
+shift with 2 cm (the former capped-speed feedback shift at 3 cm/s plus a 0.4 s settle took ~2 s).
+During the shift both feet carry the robot, so the CoM is bounded by the double-support polygon.
+The lift starts as soon as the CoM has stayed inside the shrunk single-support polygon for
+settle_s, and the CoM path goes on to its end during the lift (and into single support if the
+foot is up first): waiting for the path's end let the unloaded free foot roll on its edge by
+2-3 mm in physics. The free foot rises on a quintic path too (peak speed swing_speed), so neither
+the CoM nor the foot starts or stops with a jump in velocity (a CoM stopped dead at the end of
+the lift put the cart-table ZMP 8 cm beyond the CoM). The paths are hand-written quintics (a few
+lines; the gait module uses the same profile) rather than a trajectory library.
+single -> double: set the free foot parallel to the ground (over its landing place), then
 lower it. The balancer (the QP) runs throughout; this module only says, each period, which feet
 are fixed, which polygon bounds the CoM and where the free foot should go.
 """
@@ -9,6 +21,7 @@ are fixed, which polygon bounds the CoM and where the free foot should go.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -16,6 +29,8 @@ from typing import NamedTuple
 import numpy as np
 
 from services.balance_control.support import SIDES, FootPose, Mode, Polygon, other
+
+GRAVITY = 9.81  # [m/s^2]
 
 
 class Phase(str, enum.Enum):
@@ -76,9 +91,13 @@ class Snapshot(NamedTuple):
 class TransitionSettings:
     """Attributes (lengths [m], times [s], speeds [m/s], angles [rad]):
     margin_double_m / margin_single_m: support polygon shrink in double / single support.
-    settle_s: the CoM stays inside the single-support polygon this long before the foot lifts.
+    settle_s: the CoM stays inside the shrunk single-support polygon this long before the foot lifts.
+    shift_zmp_m: largest cart-table ZMP excursion from the CoM path [m] during the shift (sets its
+    duration); shift_min_s / shift_max_s: bounds on the shift's duration [s]; com_height_m: the
+    cart-table height used for it [m] (the NAO's CoM above its soles).
     lift_height_m: free-foot height after lifting; clearance_m: lowest free-foot height in single support.
-    swing_speed: free-foot speed cap; com_speed: CoM shift speed cap.
+    swing_speed: free-foot peak speed lifting, speed cap placing; lower_speed: its speed cap lowering
+    (0.1 as before: 0.04 did not keep the physical CoM inside the contact polygon at touch-down).
     stance_width_m: sole-site distance of the feet after landing.
     flat_tol_rad / place_tol_m / touch_m: end tests of FLATTEN (tilt, xy) and LOWER (height).
     single_com_weight: weight of the pull of the CoM toward the support foot's centre in single support.
@@ -86,11 +105,15 @@ class TransitionSettings:
 
     margin_double_m: float = 0.01
     margin_single_m: float = 0.02
-    settle_s: float = 0.4
+    settle_s: float = 0.05
+    shift_zmp_m: float = 0.02
+    shift_min_s: float = 0.25
+    shift_max_s: float = 1.5
+    com_height_m: float = 0.26
     lift_height_m: float = 0.025
     clearance_m: float = 0.012
-    swing_speed: float = 0.08
-    com_speed: float = 0.03
+    swing_speed: float = 0.2
+    lower_speed: float = 0.1
     stance_width_m: float = 0.1
     flat_tol_rad: float = 0.02
     place_tol_m: float = 0.004
@@ -129,6 +152,9 @@ class SupportMachine:
         self.phase = Phase.DOUBLE
         self.side: str | None = None  # supporting foot in single-support phases
         self._settled = 0.0
+        self._shift: tuple[np.ndarray, np.ndarray, float] | None = None  # CoM path: from, to [m], duration [s]
+        self._shift_t = 0.0
+        self._lift_t, self._lift_s = 0.0, 1.0
         self._swing_start: FootPose | None = None
         self._ground_z = 0.0
 
@@ -142,12 +168,33 @@ class SupportMachine:
     def _double(self) -> TickPlan:
         return TickPlan(Phase.DOUBLE, SIDES, SIDES, self.settings.margin_double_m)
 
+    def shift_duration(self, distance_m: float) -> float:
+        """Duration [s] of a quintic CoM shift over distance_m whose cart-table ZMP excursion
+        (com_height / g x peak acceleration 5.7735 d / T^2) is shift_zmp_m, within the bounds."""
+        s = self.settings
+        t = math.sqrt(10.0 / math.sqrt(3.0) * abs(distance_m) * s.com_height_m / (GRAVITY * s.shift_zmp_m))
+        return min(s.shift_max_s, max(s.shift_min_s, t))
+
+    def _start_shift(self, snap: Snapshot, side: str) -> None:
+        start = np.asarray(snap.com[:2], dtype=float).copy()
+        goal = snap.polygon((side,)).centroid()
+        self._shift, self._shift_t = (start, goal, self.shift_duration(float(np.linalg.norm(goal - start)))), 0.0
+
+    def _shift_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """The shift's CoM reference now: position [m] and velocity [m/s] (at rest at the goal once it ends)."""
+        start, goal, duration = self._shift
+        x = min(1.0, self._shift_t / duration)
+        pos = start + (goal - start) * (x ** 3 * (10 - 15 * x + 6 * x * x))
+        vel = (goal - start) * (30 * x * x * (1 - x) ** 2) / duration
+        return pos, vel
+
     def update(self, requested: Mode, snap: Snapshot) -> TickPlan:
         """Advance the machine one period toward the requested mode and return its constraint set."""
         s = self.settings
         if self.phase == Phase.DOUBLE:
             if requested in (Mode.LEFT, Mode.RIGHT):
                 self.phase, self.side, self._settled = Phase.SHIFT, requested.value, 0.0
+                self._start_shift(snap, requested.value)
                 self._ground_z = float(np.mean([f.position[2] for f in snap.feet.values()]))
             else:
                 return self._double()
@@ -158,24 +205,39 @@ class SupportMachine:
             if requested.value != side:
                 self.phase = Phase.DOUBLE
                 return self._double()
+            self._shift_t += self.dt
             margin = snap.polygon(single).distance_inside(snap.com) - s.margin_single_m
             self._settled = self._settled + self.dt if margin >= 0 else 0.0
-            if self._settled < s.settle_s:
-                target = snap.polygon(single).centroid()
-                return TickPlan(Phase.SHIFT, SIDES, single, s.margin_single_m, com_target=target, imitate_legs=False)
-            self.phase, self._swing_start = Phase.LIFT, snap.feet[free]
+            if self._settled < s.settle_s - 1e-9:
+                pos, vel = self._shift_path()
+                return TickPlan(Phase.SHIFT, SIDES, SIDES, s.margin_double_m, com_target=pos, com_velocity=vel,
+                                imitate_legs=False)
+            self.phase, self._swing_start, self._lift_t = Phase.LIFT, snap.feet[free], 0.0
+            self._lift_s = max(self.dt, 1.875 * s.lift_height_m / s.swing_speed)  # quintic, peak speed swing_speed
         if self.phase == Phase.LIFT:
             start = self._swing_start
-            goal = start.position + np.array([0.0, 0.0, s.lift_height_m])
+            self._lift_t += self.dt
+            x = min(1.0, self._lift_t / self._lift_s)
+            rise = np.array([0.0, 0.0, s.lift_height_m])
+            goal = start.position + rise * (x ** 3 * (10 - 15 * x + 6 * x * x))
+            velocity = rise * (30 * x * x * (1 - x) ** 2) / self._lift_s
             if requested.value != side:
                 self.phase = Phase.FLATTEN
-            elif snap.feet[free].position[2] >= goal[2] - 0.002:
+            elif x >= 1.0 and snap.feet[free].position[2] >= start.position[2] + s.lift_height_m - 0.002:
                 self.phase = Phase.SINGLE
             else:
-                swing = SwingTarget(free, goal, flat(start.rotation), np.zeros(3), s.swing_speed)
-                return TickPlan(Phase.LIFT, single, single, s.margin_single_m, swing=swing, imitate_legs=False)
+                self._shift_t += self.dt
+                pos, vel = self._shift_path()  # the CoM goes on to the sole's centre while the foot lifts
+                swing = SwingTarget(free, goal, flat(start.rotation), velocity, s.swing_speed)
+                return TickPlan(Phase.LIFT, single, single, s.margin_single_m, com_target=pos, com_velocity=vel,
+                                swing=swing, imitate_legs=False)
         if self.phase == Phase.SINGLE:
             if requested.value == side:
+                if self._shift is not None and self._shift_t < self._shift[2]:
+                    self._shift_t += self.dt  # the shift's path has not ended: the CoM follows it to rest
+                    pos, vel = self._shift_path()
+                    return TickPlan(Phase.SINGLE, single, single, s.margin_single_m, clearance=free,
+                                    com_target=pos, com_velocity=vel)
                 # a weak pull of the CoM to the foot's centre keeps a margin against servo compliance
                 return TickPlan(Phase.SINGLE, single, single, s.margin_single_m, clearance=free,
                                 com_target=snap.polygon(single).centroid(), com_weight=s.single_com_weight)
@@ -197,7 +259,7 @@ class SupportMachine:
         if self.phase == Phase.LOWER:
             if foot.position[2] - self._ground_z > s.touch_m:
                 goal = np.array([land[0], land[1], self._ground_z])
-                swing = SwingTarget(free, goal, rot, np.zeros(3), 0.5 * s.swing_speed)
+                swing = SwingTarget(free, goal, rot, np.zeros(3), s.lower_speed)
                 return TickPlan(Phase.LOWER, single, single, s.margin_single_m, swing=swing, imitate_legs=False)
             self.phase, self.side = Phase.DOUBLE, None
             return self._double()

@@ -145,3 +145,65 @@ def test_arms_follow_their_targets_at_most_walk_arm_speed_while_walking_and_at_f
     assert np.abs(rates).max() >= settings.walk_arm_speed - 1e-6, "the cap should bind for these targets"
     standing = arm_rates(BalanceController(settings), None)
     assert np.abs(standing).max() > 1.5 * settings.walk_arm_speed
+
+
+def test_footstep_limits_hold_in_the_turning_heading_frame() -> None:
+    """A forward command with a half turn: after a quarter turn the body's straight-line motion is
+    sideways for the feet, so the steps must shorten to the sideways limit there (a planner that
+    sized the steps in the start frame moved the feet 8 cm sideways per step here)."""
+    s = FootstepSettings()
+    cmd = WalkCommand(1.0, 0.0, 3.0)
+    steps = plan_footsteps(LEFT, RIGHT, cmd, s)
+    feet = {"left": LEFT, "right": RIGHT}
+
+    def offset(f: Footstep) -> np.ndarray:
+        sign = 1.0 if f.side == "left" else -1.0
+        return np.array([-math.sin(f.yaw), math.cos(f.yaw)]) * sign * s.stance_width_m / 2
+
+    for st in steps:
+        prev = feet[st.side]
+        # the body frame's own motion carried by this foot: its displacement less its offset's turn
+        body = np.array([st.x - prev.x, st.y - prev.y]) - (offset(st) - offset(prev))
+        c, sn = math.cos(prev.yaw), math.sin(prev.yaw)
+        fwd, side = c * body[0] + sn * body[1], -sn * body[0] + c * body[1]
+        assert abs(fwd) <= s.max_step_x_m + 0.005 and abs(side) <= s.max_step_y_m + 0.005, \
+            f"{st.side} step moved the body {fwd:.3f} m forward, {side:.3f} m sideways at heading {prev.yaw:.2f} rad"
+        assert abs(wrap(st.yaw - prev.yaw)) <= s.max_step_yaw_rad + 1e-9
+        feet[st.side] = st
+    mid = np.array([(feet["left"].x + feet["right"].x) / 2, (feet["left"].y + feet["right"].y) / 2])
+    np.testing.assert_allclose(mid, cmd[:2], atol=1e-4)
+
+
+def test_transition_shift_follows_a_quintic_com_path_within_its_zmp_bound_and_lifts_once_over_the_foot() -> None:
+    """The QP model's CoM during the double -> single shift: its cart-table ZMP (CoM - h/g CoM
+    acceleration) stays within shift_zmp_m of the CoM (the path's duration is chosen for that)
+    and inside the double-support polygon; the foot lifts before the path's duration is over (as
+    soon as the CoM is inside the shrunk single-support polygon), and from then on the ZMP stays
+    on the support sole (no jump in the CoM's velocity when the lift or the path start or end)."""
+    from services.balance_control.transitions import GRAVITY
+
+    ctrl = BalanceController()
+    ctrl.reset()
+    tr = ctrl.settings.transitions
+    single = ctrl.feet.polygon(ctrl.qp.data, ("left",))
+    duration = ctrl.machine.shift_duration(float(np.linalg.norm(single.centroid() - ctrl.qp.com()[:2])))
+    assert 0.3 < duration < 0.8  # ~0.62 s for the NAO's 5 cm shift with the 2 cm bound
+    coms, phases = [], []
+    for _ in range(int(round(1.2 / ctrl.settings.dt_s))):
+        out = ctrl.step(None, "left")
+        coms.append(out.diagnostics.com_world[:2].copy())
+        phases.append(out.diagnostics.phase)
+    coms = np.array(coms)
+    dt = ctrl.settings.dt_s
+    acc = (coms[2:] - 2 * coms[1:-1] + coms[:-2]) / dt ** 2
+    excursion = tr.com_height_m / GRAVITY * np.linalg.norm(acc, axis=1)
+    lift = phases.index("lift")
+    assert excursion[:lift - 1].max() <= 1.25 * tr.shift_zmp_m, f"ZMP excursion {excursion[:lift - 1].max():.4f} m"
+    both = ctrl.feet.polygon(ctrl.qp.data, ("left", "right"))
+    zmp = coms[1:-1] - tr.com_height_m / GRAVITY * acc  # zmp[i] belongs to period i + 1
+    assert min(both.distance_inside(z) for z in zmp[:lift - 1]) > 0.0
+    # from the lift on, the left sole alone carries the robot: the ZMP stays on it
+    assert min(single.distance_inside(z) for z in zmp[lift - 1:]) > 0.005
+    assert lift * dt < duration, f"lifted {lift * dt:.2f} s after the request, path lasts {duration:.2f} s"
+    assert single.distance_inside(coms[lift]) >= tr.margin_single_m - 1e-9
+    assert "single" in phases and phases.index("single") * dt < 0.8

@@ -162,3 +162,36 @@ def test_walk_ends_within_tolerance_of_the_commanded_displacement_without_fallin
     err = float(np.linalg.norm(moved - goal))
     assert err <= 0.015 + 0.1 * float(np.linalg.norm(goal)), f"moved {moved.round(4)} for {goal}"
     assert abs(turned - cmd.dtheta_rad) <= 0.03 + 0.1 * abs(cmd.dtheta_rad), f"turned {turned:.3f} rad"
+
+
+def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a_short_one_is_undone() -> None:
+    """The person's one-leg phases in the development clips last 0.1-0.8 s: the shift (a quintic
+    CoM path, ~0.6 s) and the lift (starting as soon as the CoM is over the foot) must reach single
+    support within 0.9 s of the request in physics (the capped-speed shift took ~2 s), keep the
+    CoM over the foot, and return to double support; a request withdrawn after 0.25 s (mid-shift)
+    leaves the robot on both feet."""
+    t0, hold_s = 0.3, 1.0
+    t_single: list[float] = []
+
+    def mode(t: float) -> str:
+        return "right" if t >= t0 and (not t_single or t - t_single[0] < hold_s) else "double"
+
+    def until(p: Period) -> bool:
+        if not t_single and p.out.diagnostics.phase == "single":
+            t_single.append(p.t)
+        return bool(t_single) and p.out.diagnostics.phase == "double"
+
+    periods, _, _ = run(5.0, mode=mode, until=until)
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    assert t_single and t_single[0] - t0 <= 0.9, f"single support {t_single[0] - t0 if t_single else None} s after the request"
+    held = [p for p in periods if t_single[0] <= p.t < t_single[0] + hold_s]
+    inside = [signed_distance_inside(p.snap.support_polygon_world, p.snap.com_world) for p in held]
+    assert min(inside) > 0.003, f"physical CoM {min(inside):.4f} m inside the stance foot"
+    assert all(p.snap.contact_right and not p.snap.contact_left for p in held)
+    assert periods[-1].out.diagnostics.phase == "double" and periods[-1].t - (t_single[0] + hold_s) <= 1.5
+    assert periods[-1].snap.contact_left and periods[-1].snap.contact_right
+
+    short, _, _ = run(2.0, mode=lambda t: "left" if t0 <= t < t0 + 0.25 else "double")
+    assert not any(p.snap.fallen for p in short)
+    assert short[-1].out.diagnostics.phase == "double"
+    assert all(p.snap.contact_left and p.snap.contact_right for p in short[-50:])

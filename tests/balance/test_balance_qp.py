@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from services.balance_control.controller import BalanceController, BalanceSettings
+from services.balance_control.footsteps import WalkCommand
 from services.balance_control.qp import Problem, QpSettings, WholeBodyQp
 from services.balance_control.solver import SOLVERS
 from services.balance_control.support import polygon_from_points
 from services.balance_control.transitions import TransitionSettings
 from shared.errors import SolverError
-from shared.robots.nao import NAO_JOINTS, joint_limits, stand_pose
+from shared.robots.nao import ACTUATED_JOINTS, NAO_JOINTS, joint_limits, stand_pose
 
 
 def controller_problem(targets: dict[str, float], periods: int = 1) -> tuple[BalanceController, Problem]:
@@ -102,26 +103,22 @@ def test_an_infeasible_problem_raises_solver_error_carrying_the_problem(solver: 
 
 
 def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() -> None:
-    """A single-support margin wider than half the foot makes the shift infeasible once the CoM is over the foot."""
-    settings = BalanceSettings(transitions=TransitionSettings(margin_single_m=0.06))
+    """A double-support margin wider than half the support polygon leaves no room for the CoM: every
+    standing period is infeasible and held; a walk (its ZMP gait has no CoM polygon rows) recovers."""
+    settings = BalanceSettings(transitions=TransitionSettings(margin_double_m=0.12))
     ctrl = BalanceController(settings)
-    prev, held_at = None, None
-    for k in range(300):
-        out = ctrl.step({"LShoulderPitch": 0.5}, "left")
-        if out.diagnostics.held:
-            held_at = k
-            assert np.array_equal(out.stable, prev), "a failed period must hold the last stable pose"
-            assert np.all(out.velocities == 0)
-            break
-        prev = out.stable
-    assert held_at is not None, "the shift should become infeasible"
-    assert isinstance(ctrl.last_error, SolverError) and isinstance(ctrl.last_error.problem, Problem)
-    assert "infeasible" in out.diagnostics.error and out.diagnostics.qp_status == "failed"
+    ctrl.reset()
+    act = [NAO_JOINTS.index(n) for n in ACTUATED_JOINTS]
+    prev = ctrl.stable_pose[act]
     for _ in range(20):
-        out = ctrl.step({"LShoulderPitch": 0.5}, "left")
-        assert out.diagnostics.held and np.array_equal(out.stable, prev)
-    out = ctrl.step({"LShoulderPitch": 0.5}, "double")
-    assert not out.diagnostics.held and out.diagnostics.phase == "double"
+        out = ctrl.step({"LShoulderPitch": 0.5}, "double")
+        assert out.diagnostics.held and out.diagnostics.qp_status == "failed"
+        assert np.array_equal(out.stable, prev), "a failed period must hold the last stable pose"
+        assert np.all(out.velocities == 0)
+    assert isinstance(ctrl.last_error, SolverError) and isinstance(ctrl.last_error.problem, Problem)
+    assert "infeasible" in out.diagnostics.error
+    out = ctrl.step({"LShoulderPitch": 0.5}, "double", WalkCommand(0.04, 0.0, 0.0))
+    assert not out.diagnostics.held and out.diagnostics.phase == "walk"
     assert not np.array_equal(out.stable, prev)
 
 
