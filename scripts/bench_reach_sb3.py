@@ -13,6 +13,7 @@ succeeds, to reach SB3's best median final error).
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -63,6 +64,25 @@ def sb3_run(algo: str, steps: int, seed: int, eval_every: int, eval_episodes: in
     return rows
 
 
+def read_ours(path: Path, steps: int, seed: int, eval_episodes: int, eval_seed: int, wait_s: float = 3600) -> list[dict]:
+    """Our curve from a `mimic train reach` log.json run alongside (waits for it to reach ``steps``)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        log = json.loads(path.read_text()) if path.exists() else {"rows": []}
+        if log["rows"] and log["rows"][-1]["step"] >= steps:
+            break
+        if time.monotonic() > deadline:
+            raise SystemExit(f"{path}: no row at step {steps} after {wait_s:.0f} s")
+        time.sleep(10)
+    cfg = log["config"]
+    if (cfg["seed"], cfg["eval_episodes"], cfg["eval_seed"]) != (seed, eval_episodes, eval_seed):
+        raise SystemExit(f"{path}: seed/eval_episodes/eval_seed {cfg['seed']}, {cfg['eval_episodes']}, {cfg['eval_seed']}"
+                         f" differ from this benchmark's {seed}, {eval_episodes}, {eval_seed}")
+    rows = [r for r in log["rows"] if r["step"] < steps + 20]
+    print(f"ours: {len(rows)} evaluations from {path}", flush=True)
+    return rows
+
+
 def first_time(rows: list[dict], ok) -> float | None:
     return next((r["train_s"] for r in rows if ok(r)), None)
 
@@ -88,19 +108,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--algos", default="ddpg", help="SB3 algorithms, comma separated: ddpg,td3,sac")
     parser.add_argument("--out", default="runs/bench_reach")
+    parser.add_argument("--ours-log", default=None, metavar="LOG_JSON",
+                        help="take our curve from the log.json of a `mimic train reach` run started alongside (same seed and "
+                             "evaluation episodes, same machine and load) instead of training ours first")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     eval_seed = 10_000_000
     results = {}
     t0 = time.perf_counter()
-    ours = train_reach(args.steps, args.seed, Path(args.out) / "ours", progress=False, eval_every=args.eval_every,
-                       eval_episodes=args.eval_episodes, eval_seed=eval_seed)
-    results["ours"] = ours.rows
-    print(f"ours done in {time.perf_counter() - t0:.0f} s wall", flush=True)
+    if not args.ours_log:
+        ours = train_reach(args.steps, args.seed, Path(args.out) / "ours", progress=False, eval_every=args.eval_every,
+                           eval_episodes=args.eval_episodes, eval_seed=eval_seed)
+        results["ours"] = ours.rows
+        print(f"ours done in {time.perf_counter() - t0:.0f} s wall", flush=True)
     for algo in args.algos.split(","):
         t0 = time.perf_counter()
         results[f"sb3_{algo}"] = sb3_run(algo, args.steps, args.seed, args.eval_every, args.eval_episodes, eval_seed)
         print(f"sb3_{algo} done in {time.perf_counter() - t0:.0f} s wall", flush=True)
+    if args.ours_log:
+        results = {"ours": read_ours(Path(args.ours_log), args.steps, args.seed, args.eval_episodes, eval_seed), **results}
     print(f"\n{'run':<10} {'step':>7} {'train_s':>8} {'success %':>10} {'median err cm':>14}")
     for name, rows in results.items():
         for r in rows:
@@ -109,6 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, rows in results.items():
         if name != "ours":
             compare(results["ours"], rows, name)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_reach_sb3.json").write_text(json.dumps(results, indent=1))
+    print(f"curves in {out / 'bench_reach_sb3.json'}")
     return 0
 
 

@@ -1,7 +1,7 @@
 """Evaluate Jaco2 reach planners (seed 0 Tables 3–5, Figs. 17–18): markdown tables, JSON and PNGs.
 
 Run: .venv/bin/python scripts/evaluate_reach.py [--policy models/policies/jaco2_reach] [--baseline dls]
-         [--per-octant 200] [--heldout 1000] [--seed 20261213] --out runs/reach_eval
+         [--per-octant 200] [--heldout 1000] [--seed 20261213] [--stop-on all_hold,reached] --out runs/reach_eval
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from services.policy_inference.evaluate import EVAL_SEED, EvalSettings, evaluate, figures, markdown, write
-from services.policy_inference.rollout import dls_policy
+from services.policy_inference.rollout import STOP_CHOICES, dls_policy
 from shared.errors import MimicError
 
 DEFAULT_POLICY = "models/policies/jaco2_reach"
@@ -27,8 +27,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--heldout", type=int, default=1000, help="held-out targets over all octants")
     parser.add_argument("--seed", type=int, default=EVAL_SEED, help="target sampling seed (not training's)")
     parser.add_argument("--out", default="runs/reach_eval", help="folder for reach_eval.{md,json} and figures")
+    parser.add_argument("--stop-on", default="all_hold",
+                        help=f"comma-separated planner stop rules, one evaluation each ({', '.join(STOP_CHOICES)}; "
+                             "all_hold: stop at the first waypoint reached with every rule held, reached: within 1 cm, "
+                             "never: always T steps)")
     args = parser.parse_args(argv)
-    settings = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed)
+    stops = args.stop_on.split(",")
+    if not stops or any(s not in STOP_CHOICES for s in stops):
+        parser.error(f"--stop-on takes {', '.join(STOP_CHOICES)}; got {args.stop_on!r}")
+    base = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed)
     planners: list[tuple[str, object]] = []
     policy_dir = args.policy or (DEFAULT_POLICY if Path(DEFAULT_POLICY, "policy.json").is_file() else None)
     policy_dir = None if policy_dir == "none" else policy_dir
@@ -50,12 +57,17 @@ def main(argv: list[str] | None = None) -> int:
         if policy is None:  # the DLS controller needs the planner's env model; any ReachEnv's is the same
             from services.policy_inference.env import ReachEnv
 
-            policy = dls_policy(ReachEnv(settings.rollout.env))
-        report, targets = evaluate(policy, settings, name)
-        report["source"] = policy_dir if name == "ddpg_her" else "services.policy_inference.rollout.dls_policy"
-        report["figures"] = [str(p) for p in figures(targets, args.out, name)]
-        reports.append(report)
-        print(f"{name}: {report['rollouts']} rollouts, {report['ms_per_step']:.3f} ms per step (policy + env)")
+            policy = dls_policy(ReachEnv(base.rollout.env))
+        for stop in stops:
+            settings = replace(base, rollout=replace(base.rollout, stop_on=stop))
+            label = name if len(stops) == 1 else f"{name}/stop:{stop}"
+            report, targets = evaluate(policy, settings, label)
+            report["stop_on"] = stop
+            report["source"] = policy_dir if name == "ddpg_her" else "services.policy_inference.rollout.dls_policy"
+            fig_name = name if len(stops) == 1 else f"{name}_stop_{stop}"
+            report["figures"] = [str(p) for p in figures(targets, args.out, fig_name)]
+            reports.append(report)
+            print(f"{label}: {report['rollouts']} rollouts, {report['ms_per_step']:.3f} ms per step (policy + env)")
     js, md = write(reports, args.out)
     print(markdown(reports))
     print(f"wrote {md}, {js} and {sum(len(r['figures']) for r in reports)} figures in {args.out}")

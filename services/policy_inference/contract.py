@@ -21,7 +21,10 @@ class Settings(ServiceSettings):
         "in the same action space (for comparison, or before a policy is trained)")
     policy: Path = Field(DEFAULT_POLICY, description="folder of the trained actor (actor.pt + policy.json)")
     stop_on: Literal["all_hold", "reached", "never"] = Field(
-        "all_hold", description="end the rollout at the first waypoint where this holds ('never': always T steps)")
+        "reached", description="end the rollout at the first waypoint where this holds: 'reached' within 1 cm "
+        "in the policy's model (the rules are reported, not required), 'all_hold' reached with every human rule held at "
+        "that waypoint, 'never' always T steps. 'reached' by default: the policy gets within 1 cm on 58 % of "
+        "held-out targets but stays there on only 16 % (models/policies/jaco2_reach/eval)")
 
 
 CONTRACT = Contract(

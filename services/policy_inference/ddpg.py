@@ -36,6 +36,12 @@ class Z4Symmetry:
     joint_offsets: tuple[float, float, float, float] = (0.0, -np.pi / 2, np.pi, np.pi / 2)
 
 
+def log_distance(ag: np.ndarray, goal: np.ndarray, floor_m: float = 1e-3) -> np.ndarray:
+    """ln of the goal distance [m], floored at ``floor_m``, as a (…, 1) float32 feature."""
+    d = np.linalg.norm(np.asarray(goal, np.float32) - np.asarray(ag, np.float32), axis=-1, keepdims=True)
+    return np.log(np.maximum(d, floor_m)).astype(np.float32)
+
+
 def canonicalize(obs: np.ndarray, ag: np.ndarray, goal: np.ndarray, z4: Z4Symmetry | dict):
     """(obs, ag, goal) turned into the goal's first quadrant (see Z4Symmetry); batches or single."""
     positions, joint, offsets = (z4["positions"], z4["joint"], z4["joint_offsets"]) if isinstance(z4, dict) \
@@ -84,6 +90,9 @@ class DDPGConfig:
         target_noise: TD3's target-policy smoothing: Gaussian std (fraction of the bound, clipped
             at 2.5 std) added to the target action; 0 disables.
         z4: the task's quarter-turn symmetry to factor out (None: use inputs as they are).
+        log_distance: also feed ln(max(‖desired − achieved‖, 1e-3 m)) to both nets. A reward like
+            seed 0's r1 = −ln(100·d) makes Q close to linear in ln d; from the raw delta alone a
+            ReLU net must build that steep curve at 1 cm, where 1 cm is ~0.05 normalised units.
     """
 
     hidden: tuple[int, ...] = (256, 256, 256)
@@ -103,6 +112,7 @@ class DDPGConfig:
     twin_q: bool = False
     target_noise: float = 0.0
     z4: Z4Symmetry | None = None
+    log_distance: bool = False
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -182,7 +192,8 @@ class DDPGAgent:
         self.obs_norm = Normalizer(obs_dim, config.norm_eps, config.norm_clip)
         self.goal_norm = Normalizer(goal_dim, config.norm_eps, config.norm_clip)
         self.delta_norm = Normalizer(goal_dim, config.norm_eps, config.norm_clip)
-        in_dim = obs_dim + goal_dim * (2 if config.goal_delta else 1)
+        self.dist_norm = Normalizer(1, config.norm_eps, config.norm_clip)
+        in_dim = obs_dim + goal_dim * (2 if config.goal_delta else 1) + int(config.log_distance)
         torch.manual_seed(seed)
         self.actor = mlp([in_dim, *config.hidden, action_dim], nn.Tanh())
         self.critic = mlp([in_dim + action_dim, *config.hidden, 1 + int(config.twin_q)], None)
@@ -200,6 +211,8 @@ class DDPGAgent:
         parts = [self.obs_norm(obs), self.goal_norm(goal)]
         if self.config.goal_delta:
             parts.append(self.delta_norm(goal - ag))
+        if self.config.log_distance:
+            parts.append(self.dist_norm(log_distance(ag, goal)))
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
     def update_normalizers(self, obs: np.ndarray, ag: np.ndarray, goal: np.ndarray) -> None:
@@ -208,6 +221,8 @@ class DDPGAgent:
         self.obs_norm.update(obs)
         self.goal_norm.update(goal)
         self.delta_norm.update(goal - ag)
+        if self.config.log_distance:
+            self.dist_norm.update(log_distance(ag, goal))
 
     def act(self, obs: np.ndarray, ag: np.ndarray, goal: np.ndarray,
             rng: np.random.Generator | None = None) -> np.ndarray:
@@ -263,11 +278,12 @@ class DDPGAgent:
             "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
             "obs_norm": self.obs_norm.state(), "goal_norm": self.goal_norm.state(),
-            "delta_norm": self.delta_norm.state(),
+            "delta_norm": self.delta_norm.state(), "dist_norm": self.dist_norm.state(),
         }
 
     def load_state_dict(self, state: dict) -> None:
         for name in ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt"):
             getattr(self, name).load_state_dict(state[name])
-        for name in ("obs_norm", "goal_norm", "delta_norm"):
-            getattr(self, name).load(state[name])
+        for name in ("obs_norm", "goal_norm", "delta_norm", "dist_norm"):
+            if name in state:
+                getattr(self, name).load(state[name])

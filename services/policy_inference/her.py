@@ -38,9 +38,12 @@ class HerBuffer:
     """Ring buffer of whole episodes (at most ``horizon`` steps each) with "future" HER sampling."""
 
     def __init__(self, capacity_episodes: int, horizon: int, obs_dim: int, goal_dim: int,
-                 action_dim: int, compute_reward: RewardFn, n_sampled_goal: int = 4) -> None:
+                 action_dim: int, compute_reward: RewardFn, n_sampled_goal: int = 4,
+                 success_radius: float | None = None) -> None:
         n, T = capacity_episodes, horizon
         self.capacity, self.horizon, self.compute_reward = n, T, compute_reward
+        # reaching a (relabelled) goal within success_radius [m] ends the episode for the learner
+        self.success_radius = success_radius
         self.future_p = 1.0 - 1.0 / (1.0 + n_sampled_goal)
         self.obs = np.zeros((n, T + 1, obs_dim), np.float32)
         self.ag = np.zeros((n, T + 1, goal_dim), np.float32)
@@ -92,9 +95,12 @@ class HerBuffer:
         goal = np.where((goal_t >= 0)[:, None], self.ag[ep, np.maximum(goal_t, 0)], self.goal[ep])
         ag_next = self.ag[ep, t + 1]
         reward = np.asarray(self.compute_reward(ag_next, goal, self.infos[ep, t]), np.float32)
+        terminal = self.terminal[ep, t]
+        if self.success_radius is not None:  # goal-dependent: recomputed for relabelled goals
+            terminal = terminal | (np.linalg.norm(ag_next - goal, axis=-1) <= self.success_radius)
         return Batch(obs=self.obs[ep, t], ag=self.ag[ep, t], goal=goal, action=self.action[ep, t],
                      reward=reward.reshape(-1), obs_next=self.obs[ep, t + 1], ag_next=ag_next,
-                     terminal=self.terminal[ep, t])
+                     terminal=terminal)
 
     def sample(self, n: int, rng: np.random.Generator, episodes: np.ndarray | None = None) -> Batch:
         return self.gather(self.sample_index(n, rng, episodes))

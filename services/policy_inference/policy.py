@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from services.policy_inference.ddpg import DDPGAgent, canonicalize
+from services.policy_inference.ddpg import DDPGAgent, canonicalize, log_distance
 from shared.errors import ModelError
 
 ACTOR_FILE = "actor.pt"
@@ -33,6 +33,7 @@ def save_policy(agent: DDPGAgent, out_dir: Path, action_low: np.ndarray, action_
         "obs_mean": agent.obs_norm.mean.tolist(), "obs_std": agent.obs_norm.std.tolist(),
         "goal_mean": agent.goal_norm.mean.tolist(), "goal_std": agent.goal_norm.std.tolist(),
         "delta_mean": agent.delta_norm.mean.tolist(), "delta_std": agent.delta_norm.std.tolist(),
+        "dist_mean": agent.dist_norm.mean.tolist(), "dist_std": agent.dist_norm.std.tolist(),
         "clip_obs": cfg.clip_obs, "norm_clip": cfg.norm_clip, "goal_delta": cfg.goal_delta,
         "action_low": np.asarray(action_low, float).tolist(),
         "action_high": np.asarray(action_high, float).tolist(),
@@ -52,6 +53,9 @@ class Policy:
         self.goal_mean, self.goal_std = f32("goal_mean"), f32("goal_std")
         self.delta_mean, self.delta_std = f32("delta_mean"), f32("delta_std")
         self.clip_obs, self.norm_clip, self.goal_delta = stats["clip_obs"], stats["norm_clip"], stats["goal_delta"]
+        self.log_distance = bool(stats["ddpg"].get("log_distance", False))
+        if self.log_distance:
+            self.dist_mean, self.dist_std = f32("dist_mean"), f32("dist_std")
         low, high = f32("action_low"), f32("action_high")
         self.action_mid, self.action_half = (high + low) / 2, (high - low) / 2
 
@@ -83,6 +87,8 @@ class Policy:
                  np.clip((goal - self.goal_mean) / self.goal_std, -n, n)]
         if self.goal_delta:
             parts.append(np.clip((goal - achieved - self.delta_mean) / self.delta_std, -n, n))
+        if self.log_distance:
+            parts.append(np.clip((log_distance(achieved, goal) - self.dist_mean) / self.dist_std, -n, n))
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
     def act_normalized(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray) -> np.ndarray:

@@ -21,9 +21,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from services.policy_inference.ddpg import DDPGAgent, DDPGConfig
+from services.policy_inference.ddpg import DDPGAgent, DDPGConfig, Z4Symmetry
 from services.policy_inference.her import HerBuffer
 from services.policy_inference.policy import save_policy
+from shared.errors import MimicError
 
 CHECKPOINT = "checkpoint.pt"
 LOG_COLUMNS = ("step", "episode", "train_s", "success", "final_dist_median_m", "final_dist_mean_m",
@@ -50,6 +51,12 @@ class TrainConfig:
             rt = 10 success bonus over rewards of ~ -5..0 makes the Q target discontinuous at
             1 cm and DDPG over-estimates; clipping at 0 keeps the optimum where every shaped
             term is 0, i.e. reached with the rules held (measured: see the reach README).
+        success_terminal_m: for the learner, a transition that brings the achieved goal within
+            this distance [m] of its (relabelled) goal is terminal (no bootstrap), so reaching is
+            an absorbing state and the policy need not learn to hold still after it; evaluation
+            then counts an episode a success when it reaches at any step and stops there, as the
+            policy-inference planner does (``stop_on="reached"``). None: fixed-length episodes,
+            success judged at the last step.
     """
 
     steps: int = 40_000
@@ -64,6 +71,7 @@ class TrainConfig:
     checkpoint_every: int = 10_000
     horizon: int = 20
     reward_clip: tuple[float, float] | None = None
+    success_terminal_m: float | None = None
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
 
 
@@ -101,15 +109,21 @@ def action_to_env(env: gym.Env, u: np.ndarray) -> np.ndarray:
     return ((high + low) / 2 + (high - low) / 2 * u).astype(env.action_space.dtype)
 
 
-def evaluate(env: gym.Env, agent: DDPGAgent, n: int, seed: int, horizon: int) -> tuple[float, np.ndarray, float]:
-    """Success rate (``info['is_success']`` at the last step), final goal distances, terminated share."""
+def evaluate(env: gym.Env, agent: DDPGAgent, n: int, seed: int, horizon: int,
+             stop_on_success: bool = False) -> tuple[float, np.ndarray, float]:
+    """Success rate (``info['is_success']`` at the last step, or at any step with ``stop_on_success``:
+    the episode is cut where it first succeeds), final goal distances, terminated share."""
     act = lambda ob: agent.act(ob["observation"], ob["achieved_goal"], ob["desired_goal"])  # noqa: E731
     success, dist, ended = [], [], []
     for i in range(n):
         ep = rollout(env, act, seed + i, horizon)
-        success.append(float(ep["final_info"].get("is_success", 0.0)))
-        dist.append(float(np.linalg.norm(ep["ag"][-1] - ep["goal"])))
-        ended.append(float(ep["terminal"][-1]))
+        last = len(ep["infos"]) - 1
+        if stop_on_success:
+            hits = [k for k, info in enumerate(ep["infos"]) if info.get("is_success", False)]
+            last = hits[0] if hits else last
+        success.append(float(ep["infos"][last].get("is_success", 0.0)) if ep["infos"] else 0.0)
+        dist.append(float(np.linalg.norm(ep["ag"][last + 1] - ep["goal"])))
+        ended.append(float(ep["terminal"][last]))
     return float(np.mean(success)), np.array(dist), float(np.mean(ended))
 
 
@@ -128,13 +142,17 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
     if config.reward_clip is not None:
         low, high = config.reward_clip
         reward_fn = lambda ag, g, infos: np.clip(env.unwrapped.compute_reward(ag, g, infos), low, high)  # noqa: E731
-    buffer = HerBuffer(config.buffer_episodes, horizon, *dims, reward_fn, config.n_sampled_goal)
+    buffer = HerBuffer(config.buffer_episodes, horizon, *dims, reward_fn, config.n_sampled_goal,
+                       success_radius=config.success_terminal_m)
     rng = np.random.default_rng(config.seed)
     s = {"steps": 0, "episodes": 0, "train_s": 0.0, "rows": [], "returns": [], "losses": [],
          "next_eval": config.eval_every, "next_ckpt": config.checkpoint_every or config.steps, "best": -1.0}
     ckpt = out_dir / CHECKPOINT
-    if resume and ckpt.exists():
+    if resume:
+        if not ckpt.exists():
+            raise MimicError(f"{ckpt}: no checkpoint to resume from (train without --resume first)")
         saved = torch.load(ckpt, weights_only=False)
+        check_resumable(saved.get("config"), config, ckpt)
         agent.load_state_dict(saved["agent"])
         buffer.load(saved["buffer"])
         rng.bit_generator.state = saved["rng"]
@@ -175,15 +193,28 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         if s["steps"] >= s["next_ckpt"] or s["steps"] >= config.steps:
             s["next_ckpt"] += config.checkpoint_every or config.steps
             torch.save({"agent": agent.state_dict(), "buffer": buffer.state(), "rng": rng.bit_generator.state,
-                        "torch_rng": torch.get_rng_state(), "loop": s}, ckpt)
+                        "torch_rng": torch.get_rng_state(), "loop": s, "config": asdict(config)}, ckpt)
     bar.close()
     last = s["rows"][-1] if s["rows"] else {}
     save_policy(agent, out_dir / "policy", env.action_space.low, env.action_space.high, {**meta, "eval": last})
     return TrainResult(s["rows"], agent, out_dir, s["train_s"], s["steps"])
 
 
+def check_resumable(saved: dict | None, config: TrainConfig, ckpt: Path) -> None:
+    """Raise MimicError unless ``config`` equals the checkpoint's config up to ``steps`` (which may grow)."""
+    if saved is None:
+        raise MimicError(f"{ckpt}: checkpoint carries no training config; cannot check it matches")
+    now = json.loads(json.dumps(asdict(config)))
+    saved = json.loads(json.dumps(saved))
+    diff = sorted(k for k in set(now) | set(saved) if k != "steps" and now.get(k) != saved.get(k))
+    if diff:
+        raise MimicError(f"{ckpt}: checkpoint was trained with other settings ({', '.join(diff)}: "
+                         f"{[saved.get(k) for k in diff]} there, {[now.get(k) for k in diff]} now)")
+
+
 def log_eval(env: gym.Env, agent: DDPGAgent, config: TrainConfig, horizon: int, s: dict, out_dir: Path) -> dict:
-    success, dist, ended = evaluate(env, agent, config.eval_episodes, config.eval_seed, horizon)
+    success, dist, ended = evaluate(env, agent, config.eval_episodes, config.eval_seed, horizon,
+                                    stop_on_success=config.success_terminal_m is not None)
     losses = np.array(s["losses"][-200:]) if s["losses"] else np.full((1, 2), np.nan)
     row = {"step": s["steps"], "episode": s["episodes"], "train_s": round(s["train_s"], 2), "success": success,
            "final_dist_median_m": float(np.median(dist)), "final_dist_mean_m": float(np.mean(dist)),
@@ -198,10 +229,26 @@ def log_eval(env: gym.Env, agent: DDPGAgent, config: TrainConfig, horizon: int, 
     return row
 
 
+# The reach env's observation [X_E (3), q (6), Ω2, Ω3]: X_E is an xyz triplet, q1 the base yaw.
+REACH_Z4 = Z4Symmetry(positions=(0,), joint=3)
+# Learner-side reward bounds: rt clipped to [−100, 0] (collision kept, the rt = 10 bonus cut to 0),
+# so Q lies in [−100/(1 − γ), 0] for γ = 0.98 and the TD target is clipped there (lossless).
+REACH_REWARD_CLIP = (-100.0, 0.0)
+REACH_Q_CLIP = (-5000.0, 0.0)  # −100 / (1 − 0.98)
+
+
 def reach_config(steps: int = 40_000, seed: int = 0, **overrides) -> TrainConfig:
-    """The settings measured best on the Jaco2 reach env (see models/policies/jaco2_reach/README.md)."""
+    """The settings measured best on the Jaco2 reach env (see models/policies/jaco2_reach/README.md).
+
+    Measured on 16 k-step runs, seed 0 (success at 1 cm / median final error over 50 fixed
+    evaluation episodes): the seed's rt unclipped, with no TD-target clip, over-estimates Q (actor
+    loss −75 while every return is < 0) and ends at 0 % / 27 cm; clipping rewards and TD targets to
+    their bounds fixes that (13 % / 2.2 cm); the Z4 symmetry trains one quadrant's policy for all
+    four. Variants that did no better are listed in models/policies/jaco2_reach/README.md.
+    """
     ddpg = {k: overrides.pop(k) for k in list(overrides) if k in DDPGConfig.__dataclass_fields__}
-    base = TrainConfig(steps=steps, seed=seed, ddpg=DDPGConfig(hidden=(256, 256), q_clip=None))
+    base = TrainConfig(steps=steps, seed=seed, reward_clip=REACH_REWARD_CLIP,
+                       ddpg=DDPGConfig(hidden=(256, 256), q_clip=REACH_Q_CLIP, z4=REACH_Z4))
     return replace(base, ddpg=replace(base.ddpg, **ddpg), **overrides)
 
 
@@ -220,19 +267,87 @@ def train_reach(steps: int = 40_000, seed: int = 0, out_dir: Path | str = "runs/
                  meta={"env": "jaco2_reach", "command": command})
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="mimic train reach", description=__doc__)
-    parser.add_argument("--steps", type=int, default=40_000, help="environment steps (default 40000)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default="runs/reach", help="output folder (logs, checkpoint, policy/, best/)")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    result = train_reach(args.steps, args.seed, args.out, resume=args.resume, progress=not args.no_progress)
+EXPORT_FILES = ("actor.pt", "policy.json")
+LOG_FILES = ("log.csv", "log.json")
+
+
+def export_policy(result: TrainResult, export_dir: Path | str, command: str, wall_s: float,
+                  load_before: tuple[float, float, float] | None, which: str = "policy") -> Path:
+    """Copy a policy (``which``: "policy" = final, "best" = best evaluation) and the logs to
+    ``export_dir`` and write its ``metadata.json``.
+
+    The export holds only what a user of the policy needs (actor weights, normaliser stats, logs);
+    the checkpoint (with the replay buffer) stays in the run folder.
+    """
+    import os
+    import platform
+    import shutil
+
+    export_dir = Path(export_dir)
+    export_dir.mkdir(parents=True, exist_ok=True)
+    for name in EXPORT_FILES:
+        shutil.copy2(result.out_dir / which / name, export_dir / name)
+    for name in LOG_FILES:
+        shutil.copy2(result.out_dir / name, export_dir / name)
+    config = json.loads((result.out_dir / "log.json").read_text())["config"]
+    last = result.rows[-1]
+    chosen = json.loads((result.out_dir / which / "policy.json").read_text())["eval"]
+    meta = {
+        "format": "mimic.policy_metadata/1",
+        "policy": "jaco2_reach DDPG+HER actor, " + ("the final one" if which == "policy" else
+                  "the one of the best training evaluation (fixed reset seeds, not the held-out targets)"),
+        "exported": which,
+        "exported_eval": chosen,
+        "command": command,
+        "seed": config["seed"],
+        "steps": result.steps,
+        "episodes": last["episode"],
+        "train_s": result.train_s,
+        "wall_s": round(wall_s, 1) if np.isfinite(wall_s) else None,
+        "final_eval": last,
+        "curve": [{k: r[k] for k in ("step", "train_s", "success", "final_dist_median_m")} for r in result.rows],
+        "config": config,
+        "host": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                 "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
+                 "load_avg_before": list(load_before) if load_before else None,
+                 "load_avg_after": list(os.getloadavg())},
+    }
+    (export_dir / "metadata.json").write_text(json.dumps(meta, indent=1))
+    return export_dir
+
+
+def run_reach(args: argparse.Namespace) -> int:
+    """``mimic train reach`` with parsed arguments (see shared/cli/train.py for them)."""
+    import os
+
+    overrides = {k: v for k, v in (("eval_every", args.eval_every), ("eval_episodes", args.eval_episodes),
+                                   ("checkpoint_every", args.checkpoint_every)) if v is not None}
+    load_before, t0 = os.getloadavg(), time.perf_counter()
+    try:
+        result = train_reach(args.steps, args.seed, args.out, resume=args.resume, progress=not args.no_progress,
+                             **overrides)
+    except MimicError as exc:
+        print(f"mimic train reach: {exc}")
+        return 2
     last = result.rows[-1]
     print(f"{result.steps} steps in {result.train_s:.0f} s: success {100 * last['success']:.1f} %, "
           f"median final error {100 * last['final_dist_median_m']:.2f} cm; policy in {result.out_dir / 'policy'}")
+    if args.export:
+        extra = "".join(f" --{k.replace('_', '-')} {v}" for k, v in overrides.items())
+        which = "best" if args.export_best else "policy"
+        command = (f"mimic train reach --steps {args.steps} --seed {args.seed} --out {args.out}{extra} --export {args.export}"
+                   + (" --export-best" if args.export_best else ""))
+        where = export_policy(result, args.export, command, time.perf_counter() - t0, load_before, which)
+        print(f"exported the {'best' if args.export_best else 'final'} policy, logs and metadata.json to {where}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from shared.cli.train import add_reach_arguments
+
+    parser = argparse.ArgumentParser(prog="python -m services.policy_inference.train", description=__doc__)
+    add_reach_arguments(parser)
+    return run_reach(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

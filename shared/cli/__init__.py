@@ -6,10 +6,10 @@ import argparse
 import logging
 import sys
 
-from shared.cli import imitate, reach, record, replay, status, up
+from shared.cli import imitate, reach, record, replay, status, train, up
 from shared.router import DEFAULT_ENDPOINT
 
-COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "imitate": imitate, "reach": reach}
+COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "train": train, "reach": reach, "imitate": imitate}
 
 
 def bus_options(parser: argparse.ArgumentParser) -> None:

@@ -117,6 +117,36 @@ def test_relabelled_rewards_equal_compute_reward_of_the_new_goal_and_info_follow
     assert nxt.sum() > 100 and np.all(batch.reward[nxt] == 0.0)
 
 
+def test_success_terminal_is_recomputed_for_each_relabelled_goal():
+    """With success_radius, a sample is terminal exactly when ag_{t+1} is within it of its (new) goal."""
+    buf = filled_buffer()
+    buf.success_radius = TOL
+    idx = buf.sample_index(5_000, np.random.default_rng(3))
+    batch = buf.gather(idx)
+    near = np.linalg.norm(batch.ag_next - batch.goal, axis=1) <= TOL
+    np.testing.assert_array_equal(batch.terminal, near | buf.terminal[idx.episode, idx.t])
+    nxt = idx.goal_t == idx.t + 1  # relabelled with the very next achieved goal: always reached
+    assert nxt.sum() > 100 and batch.terminal[nxt].all()
+    assert (~batch.terminal).sum() > 1000  # not everything: the flag depends on the goal
+    buf.success_radius = None
+    assert not buf.gather(idx).terminal[nxt & ~buf.terminal[idx.episode, idx.t]].any()
+
+
+def test_evaluation_with_stop_on_success_counts_a_reach_at_any_step():
+    """An agent that goes to the goal for 12 steps, then runs off: a success at any step, not at the end."""
+    class ReachThenLeave:
+        calls = 0
+
+        def act(self, obs, ag, goal, rng=None):
+            self.calls += 1
+            return np.clip((goal - ag) / 0.1, -1, 1) if self.calls % 20 < 12 else np.ones(3)
+
+    at_end, _, _ = evaluate(PointGoalEnv(), ReachThenLeave(), 10, 0, 20)
+    any_step, dist, _ = evaluate(PointGoalEnv(), ReachThenLeave(), 10, 0, 20, stop_on_success=True)
+    assert at_end <= 0.2 and any_step >= 0.9
+    assert np.median(dist) <= TOL  # the distance is taken where the episode is cut
+
+
 def run(tmp_path, steps, resume=False, seed=5):
     cfg = TrainConfig(steps=steps, seed=seed, eval_every=400, eval_episodes=5, checkpoint_every=400,
                       updates_per_episode=5, ddpg=SMALL)
@@ -202,3 +232,22 @@ def test_saved_policy_with_symmetry_matches_the_torch_actor(tmp_path):
         ob, _ = env.reset(seed=seed)
         np.testing.assert_allclose(policy.act(ob), result.agent.act(ob["observation"], ob["achieved_goal"],
                                                                      ob["desired_goal"]), atol=1e-5)
+
+
+def test_saved_policy_with_the_log_distance_feature_matches_the_torch_actor(tmp_path):
+    """log_distance adds one input, ln of the goal distance; policy.json carries its stats and the
+    numpy policy still equals the actor."""
+    from services.policy_inference.ddpg import log_distance
+    cfg = TrainConfig(steps=200, seed=1, eval_every=200, eval_episodes=2, updates_per_episode=2,
+                      ddpg=DDPGConfig(hidden=(32, 32), log_distance=True))
+    result = train(PointGoalEnv, cfg, tmp_path, progress=False)
+    assert result.agent.actor[0].in_features == 3 + 3 + 3 + 1
+    policy = Policy.load(tmp_path / "policy")
+    assert policy.log_distance and policy.dist_std[0] > 0
+    env = PointGoalEnv()
+    for seed in range(8):
+        ob, _ = env.reset(seed=seed)
+        np.testing.assert_allclose(policy.act(ob), result.agent.act(ob["observation"], ob["achieved_goal"],
+                                                                     ob["desired_goal"]), atol=1e-5)
+    np.testing.assert_allclose(log_distance(np.zeros(3), np.array([0.0, 3.0, 4.0])), [np.log(5.0)], rtol=1e-6)
+    np.testing.assert_allclose(log_distance(np.zeros(3), np.zeros(3)), [np.log(1e-3)], rtol=1e-6)

@@ -126,3 +126,19 @@ def test_script_evaluates_the_dls_baseline_and_refuses_a_missing_policy(tmp_path
     out = tmp_path / "eval"
     assert main(["--baseline", "dls", "--policy", "none", "--per-octant", "1", "--heldout", "1", "--out", str(out)]) == 0
     assert (out / "reach_eval.md").is_file() and "| dls | all |" in capsys.readouterr().out
+
+
+def test_script_evaluates_one_report_per_stop_rule_and_refuses_an_unknown_rule(tmp_path):
+    """--stop-on all_hold,reached gives two reports; stopping at 'reached' never takes more steps."""
+    spec = importlib.util.spec_from_file_location("evaluate_reach", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    args = ["--baseline", "dls", "--policy", "none", "--per-octant", "2", "--heldout", "1", "--out", str(tmp_path)]
+    assert module.main([*args, "--stop-on", "all_hold,reached"]) == 0
+    reports = json.loads((tmp_path / "reach_eval.json").read_text())
+    assert [r["stop_on"] for r in reports] == ["all_hold", "reached"]
+    assert [r["policy"] for r in reports] == ["dls/stop:all_hold", "dls/stop:reached"]
+    assert reports[1]["octants_all"]["mean_steps"] <= reports[0]["octants_all"]["mean_steps"]
+    assert (tmp_path / "fig18_beta1_distance_dls_stop_reached.png").is_file()
+    with pytest.raises(SystemExit):
+        module.main([*args, "--stop-on", "sometimes"])

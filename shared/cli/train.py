@@ -1,0 +1,43 @@
+"""Train a policy: ``mimic train reach`` trains the Jaco2 DDPG+HER reach policy (seed 0).
+
+Runs on the training host (needs torch); the import happens only when the command runs, so the
+rest of ``mimic`` works on a host without torch. Writes OUT/log.csv, OUT/log.json (one row per
+evaluation), OUT/checkpoint.pt (resume with --resume), OUT/policy/ (final actor) and OUT/best/
+(best evaluation so far); --export DIR copies the final actor, the logs and a metadata.json there.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+TASKS = ("reach",)
+
+
+def add_reach_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of the reach training (shared with ``python -m services.policy_inference.train``)."""
+    p.add_argument("--steps", type=int, default=40_000, help="environment steps (default 40000)")
+    p.add_argument("--seed", type=int, default=0, help="seeds networks, exploration, goals (default 0)")
+    p.add_argument("--out", default="runs/reach", help="run folder: logs, checkpoint, policy/, best/ (default runs/reach)")
+    p.add_argument("--resume", action="store_true", help="continue the run in OUT from OUT/checkpoint.pt")
+    p.add_argument("--export", default=None, metavar="DIR",
+                   help="copy the final policy, logs and metadata.json to DIR (e.g. models/policies/jaco2_reach)")
+    p.add_argument("--export-best", action="store_true",
+                   help="export OUT/best (the best training evaluation) instead of the final policy")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default 2000)")
+    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default 100)")
+    p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default 10000)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("task", choices=TASKS, help="what to train (reach: Jaco2 DDPG+HER reach policy)")
+    add_reach_arguments(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.steps < 1:
+        print(f"mimic train {args.task}: --steps must be ≥ 1; got {args.steps}")
+        return 2
+    from services.policy_inference.train import run_reach  # torch: only on the training host
+
+    return run_reach(args)
