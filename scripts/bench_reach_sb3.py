@@ -23,7 +23,8 @@ import torch
 from services.policy_inference.train import make_reach_env, train_reach
 
 
-def sb3_run(algo: str, steps: int, seed: int, eval_every: int, eval_episodes: int, eval_seed: int) -> list[dict]:
+def sb3_run(algo: str, steps: int, seed: int, eval_every: int, eval_episodes: int, eval_seed: int,
+            stop_on_success: bool = False) -> list[dict]:
     from stable_baselines3 import DDPG, SAC, TD3, HerReplayBuffer
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
@@ -50,7 +51,7 @@ def sb3_run(algo: str, steps: int, seed: int, eval_every: int, eval_episodes: in
                     for _ in range(200):
                         action, _ = model.predict(ob, deterministic=True)
                         ob, _, terminated, truncated, info = eval_env.step(action)
-                        if terminated or truncated:
+                        if terminated or truncated or (stop_on_success and info.get("is_success", False)):
                             break
                     success.append(float(info.get("is_success", 0.0)))
                     dist.append(float(np.linalg.norm(ob["achieved_goal"] - ob["desired_goal"])))
@@ -108,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--algos", default="ddpg", help="SB3 algorithms, comma separated: ddpg,td3,sac")
     parser.add_argument("--out", default="runs/bench_reach")
+    parser.add_argument("--end-success", action="store_true",
+                        help="judge SB3's evaluation episodes at the last step; default: cut at the first success, as "
+                             "ours is evaluated (reach_config's success_terminal_m) and as policy-inference plans")
     parser.add_argument("--ours-log", default=None, metavar="LOG_JSON",
                         help="take our curve from the log.json of a `mimic train reach` run started alongside (same seed and "
                              "evaluation episodes, same machine and load) instead of training ours first")
@@ -123,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ours done in {time.perf_counter() - t0:.0f} s wall", flush=True)
     for algo in args.algos.split(","):
         t0 = time.perf_counter()
-        results[f"sb3_{algo}"] = sb3_run(algo, args.steps, args.seed, args.eval_every, args.eval_episodes, eval_seed)
+        results[f"sb3_{algo}"] = sb3_run(algo, args.steps, args.seed, args.eval_every, args.eval_episodes, eval_seed,
+                                         stop_on_success=not args.end_success)
         print(f"sb3_{algo} done in {time.perf_counter() - t0:.0f} s wall", flush=True)
     if args.ours_log:
         results = {"ours": read_ours(Path(args.ours_log), args.steps, args.seed, args.eval_episodes, eval_seed), **results}

@@ -39,11 +39,12 @@ class HerBuffer:
 
     def __init__(self, capacity_episodes: int, horizon: int, obs_dim: int, goal_dim: int,
                  action_dim: int, compute_reward: RewardFn, n_sampled_goal: int = 4,
-                 success_radius: float | None = None) -> None:
+                 success_radius: float | None = None, terminal_fn: RewardFn | None = None) -> None:
         n, T = capacity_episodes, horizon
         self.capacity, self.horizon, self.compute_reward = n, T, compute_reward
-        # reaching a (relabelled) goal within success_radius [m] ends the episode for the learner
-        self.success_radius = success_radius
+        # for the learner, reaching a (relabelled) goal within success_radius [m], or terminal_fn(ag_next,
+        # goal, infos) true, ends the episode; both are recomputed per relabelled goal
+        self.success_radius, self.terminal_fn = success_radius, terminal_fn
         self.future_p = 1.0 - 1.0 / (1.0 + n_sampled_goal)
         self.obs = np.zeros((n, T + 1, obs_dim), np.float32)
         self.ag = np.zeros((n, T + 1, goal_dim), np.float32)
@@ -98,6 +99,8 @@ class HerBuffer:
         terminal = self.terminal[ep, t]
         if self.success_radius is not None:  # goal-dependent: recomputed for relabelled goals
             terminal = terminal | (np.linalg.norm(ag_next - goal, axis=-1) <= self.success_radius)
+        if self.terminal_fn is not None:
+            terminal = terminal | np.asarray(self.terminal_fn(ag_next, goal, self.infos[ep, t]), bool).reshape(-1)
         return Batch(obs=self.obs[ep, t], ag=self.ag[ep, t], goal=goal, action=self.action[ep, t],
                      reward=reward.reshape(-1), obs_next=self.obs[ep, t + 1], ag_next=ag_next,
                      terminal=terminal)

@@ -57,6 +57,8 @@ class TrainConfig:
             then counts an episode a success when it reaches at any step and stops there, as the
             policy-inference planner does (``stop_on="reached"``). None: fixed-length episodes,
             success judged at the last step.
+        terminal_reward: the same with "reached" meaning the env's unclipped reward is at least
+            this (the reach env's rt = 10: reached with every human rule held).
     """
 
     steps: int = 40_000
@@ -72,6 +74,7 @@ class TrainConfig:
     horizon: int = 20
     reward_clip: tuple[float, float] | None = None
     success_terminal_m: float | None = None
+    terminal_reward: float | None = None
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
 
 
@@ -142,8 +145,12 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
     if config.reward_clip is not None:
         low, high = config.reward_clip
         reward_fn = lambda ag, g, infos: np.clip(env.unwrapped.compute_reward(ag, g, infos), low, high)  # noqa: E731
+    terminal_fn = None
+    if config.terminal_reward is not None:
+        bonus = config.terminal_reward
+        terminal_fn = lambda ag, g, infos: np.asarray(env.unwrapped.compute_reward(ag, g, infos)) >= bonus  # noqa: E731
     buffer = HerBuffer(config.buffer_episodes, horizon, *dims, reward_fn, config.n_sampled_goal,
-                       success_radius=config.success_terminal_m)
+                       success_radius=config.success_terminal_m, terminal_fn=terminal_fn)
     rng = np.random.default_rng(config.seed)
     s = {"steps": 0, "episodes": 0, "train_s": 0.0, "rows": [], "returns": [], "losses": [],
          "next_eval": config.eval_every, "next_ckpt": config.checkpoint_every or config.steps, "best": -1.0}
@@ -214,7 +221,7 @@ def check_resumable(saved: dict | None, config: TrainConfig, ckpt: Path) -> None
 
 def log_eval(env: gym.Env, agent: DDPGAgent, config: TrainConfig, horizon: int, s: dict, out_dir: Path) -> dict:
     success, dist, ended = evaluate(env, agent, config.eval_episodes, config.eval_seed, horizon,
-                                    stop_on_success=config.success_terminal_m is not None)
+                                    stop_on_success=config.success_terminal_m is not None or config.terminal_reward is not None)
     losses = np.array(s["losses"][-200:]) if s["losses"] else np.full((1, 2), np.nan)
     row = {"step": s["steps"], "episode": s["episodes"], "train_s": round(s["train_s"], 2), "success": success,
            "final_dist_median_m": float(np.median(dist)), "final_dist_mean_m": float(np.mean(dist)),
@@ -235,19 +242,26 @@ REACH_Z4 = Z4Symmetry(positions=(0,), joint=3)
 # so Q lies in [−100/(1 − γ), 0] for γ = 0.98 and the TD target is clipped there (lossless).
 REACH_REWARD_CLIP = (-100.0, 0.0)
 REACH_Q_CLIP = (-5000.0, 0.0)  # −100 / (1 − 0.98)
+# Reaching within the env's success threshold (1 cm) is terminal for the learner (recomputed for
+# relabelled goals). Measured, 40 k steps, 100 training-evaluation episodes cut at the first success:
+# seeds 0/1/2 end at 73/70/95 % (best 73/85/95 %); without it seed 0 plateaus at ~20 % held to the
+# last step (58 % of held-out targets reached at some step), because inside 1 cm r1 is 0 and the
+# critic barely tells staying from leaving.
+REACH_SUCCESS_M = 0.01
 
 
 def reach_config(steps: int = 40_000, seed: int = 0, **overrides) -> TrainConfig:
     """The settings measured best on the Jaco2 reach env (see models/policies/jaco2_reach/README.md).
 
-    Measured on 16 k-step runs, seed 0 (success at 1 cm / median final error over 50 fixed
+    Reaching the goal is terminal for the learner (REACH_SUCCESS_M, measured there). Before it, on
+    16 k-step runs, seed 0 (success at 1 cm / median final error over 50 fixed
     evaluation episodes): the seed's rt unclipped, with no TD-target clip, over-estimates Q (actor
     loss −75 while every return is < 0) and ends at 0 % / 27 cm; clipping rewards and TD targets to
     their bounds fixes that (13 % / 2.2 cm); the Z4 symmetry trains one quadrant's policy for all
     four. Variants that did no better are listed in models/policies/jaco2_reach/README.md.
     """
     ddpg = {k: overrides.pop(k) for k in list(overrides) if k in DDPGConfig.__dataclass_fields__}
-    base = TrainConfig(steps=steps, seed=seed, reward_clip=REACH_REWARD_CLIP,
+    base = TrainConfig(steps=steps, seed=seed, reward_clip=REACH_REWARD_CLIP, success_terminal_m=REACH_SUCCESS_M,
                        ddpg=DDPGConfig(hidden=(256, 256), q_clip=REACH_Q_CLIP, z4=REACH_Z4))
     return replace(base, ddpg=replace(base.ddpg, **ddpg), **overrides)
 
