@@ -67,6 +67,16 @@ def unpack(payload: bytes) -> dict[str, Any]:
     return obj
 
 
+def peek_str(payload: bytes, field: str) -> str | None:
+    """A top-level non-empty string field of a payload that may not validate (e.g. a rejected goal's
+    ``goal_id``, so the rejection can name it); None when the payload is not a map or has no such field."""
+    try:
+        value = unpack(payload).get(field)
+    except DecodeError:
+        return None
+    return value if isinstance(value, str) and value else None
+
+
 def _validation_summary(model: type[Message], exc: ValidationError) -> str:
     parts = []
     for err in exc.errors()[:3]:

@@ -31,7 +31,7 @@ from services.policy_inference.env import ReachEnv
 from services.policy_inference.rollout import HUMAN_RULES, GoalRejected, ReachPlanner, RolloutResult, RolloutSettings, dls_policy
 from shared import codec
 from shared.bus import Node
-from shared.errors import DecodeError, MimicError
+from shared.errors import MimicError
 from shared.messages import ReachGoal
 from shared.robots.jaco2 import JACO2_JOINTS
 from shared.service import service_node
@@ -58,14 +58,6 @@ def rule_summary(result: RolloutResult) -> dict[str, bool]:
     out["humanlike"] = result.humanlike
     return out
 
-
-def goal_id_of(payload: bytes) -> str | None:
-    """The ``goal_id`` of an undecodable goal payload, when it is still a map with a string id."""
-    try:
-        goal_id = codec.unpack(payload).get("goal_id")
-    except DecodeError:
-        return None
-    return goal_id if isinstance(goal_id, str) and goal_id else None
 
 
 class PolicyInference:
@@ -112,7 +104,7 @@ class PolicyInference:
 
     def on_garbage(self, payload: bytes, reason: str) -> None:
         """A goal payload the codec refused (already counted by the node): answer it if it has an id."""
-        self._rejected(goal_id_of(payload), "malformed", reason)
+        self._rejected(codec.peek_str(payload, "goal_id"), "malformed", reason)
 
     def on_goal(self, goal: ReachGoal) -> None:
         origin = goal.header.origin_stamp_s

@@ -33,21 +33,13 @@ from services.trajectory_planning.planner import TrajectoryPlanner
 from services.trajectory_planning.validate import ValidationSettings, WaypointError
 from shared import codec
 from shared.bus import Node
-from shared.errors import DecodeError, SolverError
+from shared.errors import SolverError
 from shared.messages import JointWaypoints, RobotState
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 from shared.service import service_node
 
 log = logging.getLogger("mimic.trajectory-planning")
 
-
-def goal_id_of(payload: bytes) -> str | None:
-    """The ``goal_id`` of an undecodable payload, when it is still a map with a string id."""
-    try:
-        goal_id = codec.unpack(payload).get("goal_id")
-    except DecodeError:
-        return None
-    return goal_id if isinstance(goal_id, str) and goal_id else None
 
 
 def in_joint_order(names: tuple[str, ...], values: np.ndarray, extra_ok: bool = False) -> np.ndarray:
@@ -101,7 +93,7 @@ class TrajectoryPlanning:
 
     def on_garbage(self, payload: bytes, reason: str) -> None:
         """Undecodable waypoints (already counted by the node): answer the goal when its id is readable."""
-        self._rejected(goal_id_of(payload), "malformed", f"malformed: {reason}", None)
+        self._rejected(codec.peek_str(payload, "goal_id"), "malformed", f"malformed: {reason}", None)
 
     def on_waypoints(self, message: JointWaypoints) -> None:
         # Planned under the lock (≈ 1 ms): a motion in progress cannot advance between the setpoint the

@@ -80,3 +80,13 @@ def test_extra_fields_are_rejected_not_silently_dropped():
     obj["lefty"] = True
     with pytest.raises(DecodeError, match="lefty"):
         codec.decode(msgpack.packb(obj), type(SAMPLES["mimic.FootContacts"]))
+
+
+def test_peek_str_reads_a_string_field_of_a_payload_that_does_not_validate():
+    import msgpack
+
+    assert codec.peek_str(msgpack.packb({"goal_id": "g7", "position_base": "nonsense"}), "goal_id") == "g7"
+    assert codec.peek_str(msgpack.packb({"goal_id": 7}), "goal_id") is None
+    assert codec.peek_str(msgpack.packb({"goal_id": ""}), "goal_id") is None
+    assert codec.peek_str(msgpack.packb(["goal_id", "g7"]), "goal_id") is None
+    assert codec.peek_str(b"\xc1garbage", "goal_id") is None
