@@ -252,7 +252,8 @@ class BalanceController:
             plan = self.gait.tick(self._k)
             self._k += 1
         else:
-            snap = Snapshot(qp.com(), {s: self.feet.pose(d, s) for s in SIDES}, lambda sides: self.feet.polygon(d, sides))
+            snap = Snapshot(qp.com(), {s: self.feet.pose(d, s) for s in SIDES}, lambda sides: self.feet.polygon(d, sides),
+                            self._measured_heights(measured) if self.machine.phase == Phase.LOWER else None)
             plan = self.machine.update(requested, snap)
         self._fix_feet(plan)
         self._leg_blend = min(1.0, self._leg_blend + self.settings.dt_s / self.settings.leg_blend_s) \
@@ -328,7 +329,7 @@ class BalanceController:
             elif s not in self.refs:
                 pose = self.feet.pose(d, s)
                 pos = pose.position.copy()
-                pos[2] = self.ground_z
+                pos[2] = min(self.ground_z, pos[2])  # a foot pressed below the model's ground (to reach the measured one) stays there
                 self.refs[s] = FootPose(pos, flat(pose.rotation))
 
     def _weights(self, plan: TickPlan) -> np.ndarray:
@@ -403,6 +404,17 @@ class BalanceController:
             h[-1] = max(gap / s.polygon_time_s, -cap)
         ineqs.append(Inequality(G, h))
         return eqs, ineqs
+
+    def _measured_heights(self, measured: MeasuredState | None) -> dict[str, float] | None:
+        """Each foot's lowest sole corner above ground_z [m] in the measured robot (None without a torso pose)."""
+        if measured is None or measured.base_pos is None or measured.base_quat is None:
+            return None
+        d = self._fk
+        d.qpos[:3] = measured.base_pos
+        d.qpos[3:7] = np.asarray(measured.base_quat, dtype=float) / np.linalg.norm(measured.base_quat)
+        d.qpos[self.qp.qadr] = joint_vector(measured.q)
+        mujoco.mj_kinematics(self.model, d)
+        return {s: float(self.feet.corners(d, s)[:, 2].min()) - self.ground_z for s in SIDES}
 
     def _measured_margin(self, measured: MeasuredState | None, sides: tuple[str, ...]) -> float:
         if measured is None or measured.base_pos is None or measured.base_quat is None:

@@ -14,7 +14,12 @@ the CoM nor the foot starts or stops with a jump in velocity (a CoM stopped dead
 the lift put the cart-table ZMP 8 cm beyond the CoM). The paths are hand-written quintics (a few
 lines; the gait module uses the same profile) rather than a trajectory library.
 single -> double: set the free foot parallel to the ground (over its landing place), then
-lower it. The balancer (the QP) runs throughout; this module only says, each period, which feet
+lower it, the last touch_slow_m slowly, with the CoM held over the stance sole's centre (a CoM
+left free drifted ~10 mm toward the free foot while it was lowered and the foot caught the body's
+swing: the stance foot rolled onto its inner edge, the physical CoM ~30 mm outside the contacts).
+With a measured torso pose the lowering ends when the MEASURED foot is down (the model's foot
+reaches the ground ~40 ms before the robot's, whose stance leg sags), pressing the model's foot up
+to press_max_m below the ground; without one it ends on the model's foot height. The balancer (the QP) runs throughout; this module only says, each period, which feet
 are fixed, which polygon bounds the CoM and where the free foot should go.
 """
 
@@ -80,11 +85,14 @@ class TickPlan(NamedTuple):
 
 
 class Snapshot(NamedTuple):
-    """The QP model's state the machine decides on: CoM [m], feet poses and a polygon builder."""
+    """The QP model's state the machine decides on: CoM [m], feet poses and a polygon builder;
+    measured_height: each foot's lowest sole corner above the ground [m] in the MEASURED robot
+    (forward kinematics of the measured joints and torso pose), None without a measured torso pose."""
 
     com: np.ndarray
     feet: dict[str, FootPose]
     polygon: Callable[[tuple[str, ...]], Polygon]
+    measured_height: dict[str, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -99,8 +107,13 @@ class TransitionSettings:
     swing_speed: free-foot peak speed lifting, speed cap placing; lower_speed: its speed cap lowering
     (0.1 as before: 0.04 did not keep the physical CoM inside the contact polygon at touch-down).
     stance_width_m: sole-site distance of the feet after landing.
-    flat_tol_rad / place_tol_m / touch_m: end tests of FLATTEN (tilt, xy) and LOWER (height).
-    single_com_weight: weight of the pull of the CoM toward the support foot's centre in single support.
+    flat_tol_rad / place_tol_m / touch_m: end tests of FLATTEN (tilt, xy) and LOWER (the model's
+    foot height, used without a measured pose); touch_measured_m: LOWER ends when the measured foot's
+    lowest corner is this close to the ground [m]; press_max_m: the model's foot goes at most this far
+    below the ground meanwhile [m]; touch_slow_m / touch_speed: the last touch_slow_m of the lowering
+    run at touch_speed [m/s].
+    single_com_weight: weight of the pull of the CoM toward the support foot's centre in single support;
+    place_com_weight: the same while the free foot is set flat and lowered (FLATTEN, LOWER).
     """
 
     margin_double_m: float = 0.01
@@ -118,7 +131,12 @@ class TransitionSettings:
     flat_tol_rad: float = 0.02
     place_tol_m: float = 0.004
     single_com_weight: float = 10.0
+    place_com_weight: float = 100.0
     touch_m: float = 0.0005
+    touch_measured_m: float = 0.0003
+    touch_slow_m: float = 0.005
+    touch_speed: float = 0.02
+    press_max_m: float = 0.01
 
 
 def mode_from_contacts(left: bool, right: bool, current: Mode) -> Mode:
@@ -247,6 +265,7 @@ class SupportMachine:
         land = stance.position + stance.rotation[:, 1] * sign * s.stance_width_m
         rot = flat(stance.rotation)
         foot = snap.feet[free]
+        hold = snap.polygon(single).centroid()  # the CoM stays over the stance sole while the foot is placed
         if self.phase == Phase.FLATTEN:
             high = self._ground_z + max(s.lift_height_m, foot.position[2] - self._ground_z)
             goal = np.array([land[0], land[1], high])
@@ -255,12 +274,20 @@ class SupportMachine:
             else:
                 swing = SwingTarget(free, goal, rot, np.zeros(3), s.swing_speed)
                 return TickPlan(Phase.FLATTEN, single, single, s.margin_single_m, swing=swing,
-                                clearance=free, imitate_legs=False)
+                                clearance=free, imitate_legs=False, com_target=hold, com_weight=s.place_com_weight)
         if self.phase == Phase.LOWER:
-            if foot.position[2] - self._ground_z > s.touch_m:
-                goal = np.array([land[0], land[1], self._ground_z])
-                swing = SwingTarget(free, goal, rot, np.zeros(3), s.lower_speed)
-                return TickPlan(Phase.LOWER, single, single, s.margin_single_m, swing=swing, imitate_legs=False)
+            height = foot.position[2] - self._ground_z
+            measured = None if snap.measured_height is None else snap.measured_height[free]
+            if measured is None:
+                down = height <= s.touch_m
+            else:  # the measured foot decides: the model's foot reaches the ground before the sagging robot's
+                down = measured <= s.touch_measured_m or height <= -s.press_max_m
+            if not down:
+                speed = s.lower_speed if height > s.touch_slow_m else s.touch_speed
+                goal = np.array([land[0], land[1], self._ground_z - (s.press_max_m if measured is not None else 0.0)])
+                swing = SwingTarget(free, goal, rot, np.zeros(3), speed)
+                return TickPlan(Phase.LOWER, single, single, s.margin_single_m, swing=swing, imitate_legs=False,
+                                com_target=hold, com_weight=s.place_com_weight)
             self.phase, self.side = Phase.DOUBLE, None
             return self._double()
         raise RuntimeError(f"unreachable phase {self.phase}")

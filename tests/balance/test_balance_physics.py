@@ -89,10 +89,14 @@ def test_one_leg_stand_is_held_5_s_in_physics_and_both_transitions_keep_balance(
     def mode(t: float) -> str:
         return side if not t_single or t - t_single[0] < hold_s else "double"
 
-    def until(p: Period) -> bool:
+    t_double: list[float] = []
+
+    def until(p: Period) -> bool:  # runs on 1 s in double support after the touch-down
         if not t_single and p.out.diagnostics.phase == "single":
             t_single.append(p.t)
-        return bool(t_single) and p.out.diagnostics.phase == "double"
+        if t_single and not t_double and p.out.diagnostics.phase == "double":
+            t_double.append(p.t)
+        return bool(t_double) and p.t - t_double[0] >= 1.0
 
     periods, _, _ = run(12.0, mode=mode, until=until)
     assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
@@ -128,6 +132,11 @@ def test_one_leg_stand_is_held_5_s_in_physics_and_both_transitions_keep_balance(
     flatten = [p.tilt[free] for p in periods if p.out.diagnostics.phase == "lower"]
     assert max(flatten) < 0.08, f"free foot tilted {max(flatten):.3f} rad while being lowered"
     assert contact[side][-1] and contact[free][-1]
+    # from the touch-down on, the physical CoM stays inside the physical contact polygon (the lowering
+    # ends on the measured foot and the CoM is held over the stance sole until then)
+    after = [signed_distance_inside(p.snap.support_polygon_world, p.snap.com_world) for p in periods[touch:]
+             if len(p.snap.support_polygon_world) >= 3]
+    assert len(after) >= 90 and min(after) >= 0.0, f"physical CoM {1e3 * min(after):.1f} mm inside after touch-down"
 
 
 WALKS = {
