@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import time
 from typing import NamedTuple
 
@@ -41,6 +40,7 @@ from services.balance_control.footsteps import WalkCommand
 from services.balance_control.qp import Problem, QpSettings, WholeBodyQp
 from shared.errors import SolverError
 from shared.robots.nao import stand_pose
+from benchutil import pin_to_one_core  # noqa: E402
 
 GOAL_P99_MS = 2.0
 BACKENDS = {
@@ -50,13 +50,6 @@ BACKENDS = {
     "qpsolvers daqp": ("daqp", True),
 }
 
-
-def pin_to_one_core() -> str:
-    if not hasattr(os, "sched_setaffinity"):
-        return "not pinned (no sched_setaffinity)"
-    cpu = min(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpu})
-    return f"pinned to CPU {cpu}"
 
 
 def targets_at(t: float) -> dict[str, float]:

@@ -38,20 +38,13 @@ from shared import codec
 from shared.bus import zenoh_config
 from shared.messages import RobotState
 from shared.router import wait_for_endpoint
+from benchutil import pin_to_one_core  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 PERIOD_S = 0.01
 GOAL_NAO_RTF = 5.0
 
-
-def pin_to_one_core() -> str:
-    """Pin this process to one CPU (the first allowed); returns a note for the report."""
-    if not hasattr(os, "sched_setaffinity"):
-        return "not pinned (no sched_setaffinity)"
-    cpu = min(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpu})
-    return f"pinned to CPU {cpu}"
 
 
 def command_for(sim: Simulator, t: float) -> np.ndarray:
