@@ -108,8 +108,8 @@ def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path)
         t0 = time.perf_counter()
         for i in range(n):
             deadline = t0 + i * period
-            while (wait := deadline - time.perf_counter()) > 0:
-                time.sleep(wait if wait > 0.002 else 0)
+            if (wait := deadline - time.perf_counter()) > 0:
+                time.sleep(wait)  # sleep, never spin: a spinning publisher takes one of two cores from the router and subscriber
             if mode == "raw":
                 raw_pub.put(struct.pack("<q", time.time_ns()) + padding)
             else:

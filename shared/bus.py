@@ -104,33 +104,64 @@ class Publisher(Generic[M]):
 
 
 class _Delivery:
-    """Runs a consumer callback on its own thread; latest-value (one slot) or FIFO."""
+    """Runs a consumer callback on its own thread; latest-value (one slot) or FIFO.
+
+    The latest-value slot is a value guarded by a lock plus a second lock used as a binary semaphore
+    ("an item is waiting"): one futex wake per hand-off, about 10 µs less at the median than
+    ``queue.Queue``'s condition variable (scripts/bench_bus.py), and a newer sample simply overwrites
+    an unconsumed one.
+    """
 
     def __init__(self, key: str, callback: Callable[[Message], None], latest: bool, on_error: Callable[[str], None]):
         self.key = key
         self._callback = callback
         self._on_error = on_error
         self._latest = latest
-        self._queue: queue.Queue = queue.Queue(maxsize=1 if latest else 10_000)
         self.dropped = 0
+        if latest:
+            self._guard = threading.Lock()
+            self._waiting = threading.Lock()  # held while the slot is empty
+            self._waiting.acquire()
+            self._item: Any = None
+            self._full = False
+        else:
+            self._queue: queue.Queue = queue.Queue(maxsize=10_000)
         self._thread = threading.Thread(target=self._run, name=f"deliver-{key}", daemon=True)
         self._thread.start()
 
-    def offer(self, message: Message) -> None:
-        while True:
-            try:
-                self._queue.put_nowait(message)
-                return
-            except queue.Full:
+    def offer(self, item: Any) -> None:
+        if not self._latest:
+            while True:
                 try:
-                    self._queue.get_nowait()  # drop the oldest: control inputs never queue
-                    self.dropped += 1
-                except queue.Empty:
-                    pass
+                    self._queue.put_nowait(item)
+                    return
+                except queue.Full:  # a FIFO consumer 10 000 behind: the oldest is dropped
+                    try:
+                        self._queue.get_nowait()
+                        self.dropped += 1
+                    except queue.Empty:
+                        pass
+        with self._guard:
+            was_full = self._full
+            if was_full and self._item is not _STOP:
+                self.dropped += 1  # control inputs never queue: the unconsumed one is overwritten
+            if self._item is not _STOP:
+                self._item = item
+            self._full = True
+        if not was_full:
+            self._waiting.release()
+
+    def _take(self) -> Any:
+        if not self._latest:
+            return self._queue.get()
+        self._waiting.acquire()
+        with self._guard:
+            item, self._item, self._full = self._item, None, False
+        return item
 
     def _run(self) -> None:
         while True:
-            item = self._queue.get()
+            item = self._take()
             if item is _STOP:
                 return
             try:
@@ -142,15 +173,18 @@ class _Delivery:
                 self._on_error(f"{type(exc).__name__}: {exc}")
 
     def stop(self) -> None:
-        while True:
-            try:
-                self._queue.put_nowait(_STOP)
-                break
-            except queue.Full:
+        if self._latest:
+            self.offer(_STOP)
+        else:
+            while True:
                 try:
-                    self._queue.get_nowait()
-                except queue.Empty:
-                    pass
+                    self._queue.put_nowait(_STOP)
+                    break
+                except queue.Full:
+                    try:
+                        self._queue.get_nowait()
+                    except queue.Empty:
+                        pass
         self._thread.join(timeout=2.0)
 
 

@@ -21,6 +21,8 @@ from shared.messages import MESSAGES, Message
 
 FLOAT64_EXT = 1
 _MIN_PACKED = 4
+_FLOAT_ONLY = {float}
+_CONTAINERS = (dict, tuple, list)
 ENCODING_PREFIX = "application/msgpack"
 
 M = TypeVar("M", bound=Message)
@@ -33,11 +35,14 @@ def encoding_of(model: type[Message]) -> str:
 
 def _pack_floats(obj: Any) -> Any:
     if isinstance(obj, dict):
-        return {k: _pack_floats(v) if isinstance(v, (dict, tuple, list)) else v for k, v in obj.items()}
+        return {k: _pack_floats(v) if isinstance(v, _CONTAINERS) else v for k, v in obj.items()}
     if isinstance(obj, (tuple, list)):
-        if len(obj) >= _MIN_PACKED and type(obj[0]) is float and all(type(v) is float for v in obj):
+        types = set(map(type, obj))  # one C-level pass instead of a Python check per element
+        if types == _FLOAT_ONLY and len(obj) >= _MIN_PACKED:
             return msgpack.ExtType(FLOAT64_EXT, struct.pack(f"<{len(obj)}d", *obj))
-        return [_pack_floats(v) if isinstance(v, (dict, tuple, list)) else v for v in obj]
+        if types.isdisjoint(_CONTAINERS):
+            return obj  # scalars only (e.g. 25 tracking states): msgpack packs the tuple as an array
+        return [_pack_floats(v) if isinstance(v, _CONTAINERS) else v for v in obj]
     return obj
 
 

@@ -12,6 +12,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 
 def _finite_all(values: tuple[float, ...]) -> tuple[float, ...]:
+    if all(map(math.isfinite, values)):  # the common case, without a Python frame per element
+        return values
     for i, v in enumerate(values):
         if not math.isfinite(v):
             raise ValueError(f"element {i} is {v}; only finite numbers are accepted")
