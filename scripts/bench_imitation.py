@@ -1,6 +1,6 @@
 """Imitation benchmark: capture -> command latency at 30 Hz and 100 Hz replay, and the four clips with noise, QP vs bypass.
 
-    MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation.py [--out runs/bench] [--clips walk kick punch dance_a]
+    MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation.py [--out runs/bench] [--clips walk kick punch dance_a] [--latency-only]
 
 Starts one private stack with the balance QP and one with it bypassed (the baseline), and runs
 `mimic imitate` against each: latency runs (punch, looped, at 30 Hz and at 100 Hz = speed 10/3,
@@ -51,23 +51,27 @@ def main() -> int:
     parser.add_argument("--latency-clip", default="punch")
     parser.add_argument("--passes", type=int, default=1, help="passes of each clip in the imitation runs")
     parser.add_argument("--no-video", action="store_true")
+    parser.add_argument("--latency-only", action="store_true", help="only the 30 Hz / 100 Hz latency runs (balance QP stack)")
     args = parser.parse_args()
     out = Path(args.out)
     noise = ["--noise", "--noise-jitter-m", "0.006", "--noise-leap-rate", "0.005"]
     video = ["--no-video"] if args.no_video else ["--video-frames", "120"]
     results: dict[str, dict] = {}
-    for mode in ("qp", "bypass"):
+    for mode in ("qp",) if args.latency_only else ("qp", "bypass"):
         stack = start_stack("mimic", bypass=mode == "bypass")
         try:
             if mode == "qp":
                 _run(stack.endpoint, [args.latency_clip, "--passes", "3", "--no-video", "--out", str(out / "latency_30hz")])
                 _run(stack.endpoint, [args.latency_clip, "--passes", "9", "--speed", f"{100 / 30:.6f}", "--no-video",
                                       "--out", str(out / "latency_100hz")])
+            if args.latency_only:
+                continue
             bypass = ["--bypass"] if mode == "bypass" else []
             _run(stack.endpoint, [*args.clips, *bypass, "--passes", str(args.passes), *noise, *video, "--out", str(out / mode)])
         finally:
             stack.stop()
-        results[mode] = json.loads((out / mode / "batch.json").read_text())["clips"]
+        if not args.latency_only:
+            results[mode] = json.loads((out / mode / "batch.json").read_text())["clips"]
 
     print("\ncapture -> command latency (balance QP; goal p99 <= 10 ms):")
     for label in ("latency_30hz", "latency_100hz"):
@@ -78,6 +82,8 @@ def main() -> int:
             print(f"  {'':<14} in balance-control: targets received -> command sent p50 {_f(b.get('answer_ms_p50'))} ms "
                   f"p99 {_f(b.get('answer_ms_p99'))} ms; one step p50 {_f(b.get('step_ms_p50'))} ms p99 {_f(b.get('step_ms_p99'))} ms; "
                   f"walk commands {summary['balance_control_this_clip'].get('walks_received')}")
+    if args.latency_only:
+        return 0
     print("\nimitation with noise (6 mm jitter, 0.5 % leaps): QP | bypass | bypass - QP")
     for clip in args.clips:
         qp, by = results["qp"].get(clip), results["bypass"].get(clip)

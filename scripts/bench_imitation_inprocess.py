@@ -14,14 +14,17 @@ the simulator directly.
 
 Per capture frame the robot's answer is its state just before the next frame (the evaluation's
 alignment rule): WBF/LLF (services/evaluation/similarity.py) of the noised skeleton against
-NaoSkeleton.pose(measured joints, measured torso orientation); "map" is the mapped targets posed
-upright (mapping only, no physics). Phases by the mapper's mode: D double, S single (left/right),
+NaoSkeleton.pose(measured joints, measured torso orientation); "map" is the mapped targets with the
+person's lower-torso orientation (mapping only, no physics: similarity.align_lower_torso; "upright"
+in the attribution lines: posed with an upright torso, as this bench did before). Phases by the mapper's mode: D double, S single (left/right),
 W walking. Mode switches: the mapper's changes on the noised stream; "false" ones have no change
 (same previous -> new) within +-3 frames on the clean stream. "robot" counts the controller's
 single-support entries; "robot walking": share of the judged frames the gait generator was walking,
 "not walking": WBF/LLF over the other frames (the robot imitating). CoM margin: the physical CoM's distance inside the physical support
 polygon [m] (negative: outside) and the QP model's, outside walking (a ZMP gait moves the CoM
-outside the stance foot on purpose). "qp" (json only): Theta_S posed in the QP model's torso
+outside the stance foot on purpose). Attribution lines: the QP run's frames grouped by the mapper's
+phase and the robot's activity (imitating: balancer phase double/single; transition: shift, lift,
+flatten, lower; walking), each with mapping only, Theta_S and the robot. "qp" (json only): Theta_S posed in the QP model's torso
 orientation, to split the loss between the QP and the servos. QP p50/p99: solve time per control period
 [ms] (noisy: the machine is shared).
 """
@@ -49,7 +52,7 @@ from services.balance_control.support import support_sides  # noqa: E402
 from services.capture_replay.noise import NoiseSettings, apply_noise  # noqa: E402
 from services.capture_replay.readers import read_recording  # noqa: E402
 from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
-from services.evaluation.similarity import similarity  # noqa: E402
+from services.evaluation.similarity import align_lower_torso, similarity  # noqa: E402
 from services.motion_mapping.mapper import MotionMapper  # noqa: E402
 from services.motion_mapping.mode_switch import SupportMode  # noqa: E402
 from services.simulation.physics import Simulator  # noqa: E402
@@ -82,8 +85,8 @@ def map_stream(seq, passes: int):
             out = mapper.step(seq.positions[k], t, tracking=seq.tracking[k],
                               hands=(seq.hand_left[k], seq.hand_right[k]), contacts=contacts)
             change = None if out.change is None else (MODE_NAMES[out.change.previous], MODE_NAMES[out.mode])
-            step = out.locomotion
-            walk = WalkCommand(step.dx_m, step.dy_m, step.omega_rad) if step is not None and step.walk else None
+            step = out.walk  # the service's rule: a walk command only when the mapper walks
+            walk = WalkCommand(step.dx_m, step.dy_m, step.omega_rad) if step is not None else None
             rows.append((t, seq.positions[k], out.angles, MODE_NAMES[out.mode], change, walk))
     return rows
 
@@ -163,15 +166,30 @@ def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> d
     angles = dict(zip(snap.names, snap.positions.tolist()))
     robot = to_camera(skel.pose(angles, base_wxyz=snap.base_quaternion))
     mapped = to_camera(skel.pose(targets))
-    s, m = similarity(human, robot), similarity(human, mapped)
+    s, m, mu = similarity(human, robot), similarity(human, align_lower_torso(mapped, human)), similarity(human, mapped)
     out = {"phase": PHASE[mode], "wbf": float(s.wbf), "llf": float(s.llf), "map_wbf": float(m.wbf), "map_llf": float(m.llf),
-           "wbf_links": s.wbf_links.tolist(), "map_wbf_links": m.wbf_links.tolist()}
+           "mapup_wbf": float(mu.wbf), "mapup_llf": float(mu.llf),
+           "wbf_links": s.wbf_links.tolist(), "map_wbf_links": m.wbf_links.tolist(),
+           "llf_links": s.llf_links.tolist(), "map_llf_links": m.llf_links.tolist()}
     if ctrl is not None:
         stable = dict(zip(NAO_JOINTS, ctrl.stable_pose.tolist()))
         q = to_camera(skel.pose(stable, base_wxyz=ctrl.qp.data.qpos[3:7].copy()))
         st = similarity(human, q)
         out.update(qp_wbf=float(st.wbf), qp_llf=float(st.llf), robot_phase=ctrl.machine.phase.value if ctrl.gait is None else "walk")
     return out
+
+
+_KEYS = ("wbf", "llf", "map_wbf", "map_llf", "mapup_wbf", "mapup_llf", "qp_wbf", "qp_llf")
+#: the robot's activity per judged frame (its balancer phase): imitating (double, single), in a
+#: support transition (shift, lift, flatten, lower) or walking (the gait generator's legs)
+ACTIVITY = {"double": "imitating", "single": "imitating", "shift": "transition", "lift": "transition",
+            "flatten": "transition", "lower": "transition", "walk": "walking"}
+
+
+def _means(fr: list[dict]) -> dict:
+    return {"n": len(fr), **{k: float(np.mean([f[k] for f in fr])) for k in _KEYS if k in fr[0]},
+            **{k: np.mean([f[k] for f in fr], axis=0).round(3).tolist()
+               for k in ("wbf_links", "map_wbf_links", "llf_links", "map_llf_links")}}
 
 
 def summarise(res: dict) -> dict:
@@ -181,13 +199,11 @@ def summarise(res: dict) -> dict:
            "qp_margin_min_m": min(res["qp_margin"]) if res["qp_margin"] else None,
            "qp_p50_ms": float(np.percentile(res["solve_ms"], 50)) if res["solve_ms"] else None,
            "qp_p99_ms": float(np.percentile(res["solve_ms"], 99)) if res["solve_ms"] else None,
-           "wall_s": res["wall_s"], "phases": {}, "robot_phases": {}}
+           "wall_s": res["wall_s"], "phases": {}, "robot_phases": {}, "attribution": {}}
     for ph in ("D", "S", "W", "all"):
         fr = [f for f in res["frames"] if ph == "all" or f["phase"] == ph]
         if fr:
-            out["phases"][ph] = {"n": len(fr), **{k: float(np.mean([f[k] for f in fr])) for k in ("wbf", "llf", "map_wbf", "map_llf", "qp_wbf", "qp_llf") if k in fr[0]},
-                              "wbf_links": np.mean([f["wbf_links"] for f in fr], axis=0).round(3).tolist(),
-                              "map_wbf_links": np.mean([f["map_wbf_links"] for f in fr], axis=0).round(3).tolist()}
+            out["phases"][ph] = _means(fr)
     walking = [f for f in res["frames"] if f.get("robot_phase") == "walk"]
     out["robot_walk_frac"] = len(walking) / len(res["frames"]) if res["frames"] else None
     for name, sel in (("standing", lambda f: f.get("robot_phase") not in (None, "walk")), ("walking", lambda f: f.get("robot_phase") == "walk")):
@@ -195,7 +211,21 @@ def summarise(res: dict) -> dict:
         if fr:
             out["robot_phases"][name] = {"n": len(fr), "wbf": float(np.mean([f["wbf"] for f in fr])),
                                          "llf": float(np.mean([f["llf"] for f in fr]))}
+    # per (mapper phase, robot activity): where the loss is, mapping vs QP vs physics
+    for f in res["frames"]:
+        act = ACTIVITY.get(f.get("robot_phase"), "bypass")
+        out["attribution"].setdefault(f"{f['phase']}/{act}", []).append(f)
+    out["attribution"] = {k: _means(v) for k, v in sorted(out["attribution"].items())}
     return out
+
+
+def print_attribution(clip: str, s: dict) -> None:
+    """Per mapper phase and robot activity: frames, mapping only (aligned / upright), Theta_S, robot."""
+    print(f"  {clip} QP run, per mapper phase / robot activity (WBF/LLF): mapping only (lower torso aligned | upright) -> "
+          f"QP Theta_S -> robot in physics")
+    for key, a in s["attribution"].items():
+        cells = [f"{a[w]:.3f}/{a[l]:.3f}" for w, l in (("map_wbf", "map_llf"), ("mapup_wbf", "mapup_llf"), ("qp_wbf", "qp_llf"), ("wbf", "llf")) if w in a]
+        print(f"    {key:<14} n={a['n']:4d}  map {cells[0]} | {cells[1]}  ->  qp {cells[2]}  ->  robot {cells[3]}")
 
 
 def _cell(ph: dict, key: str) -> str:
@@ -269,6 +299,7 @@ def main() -> int:
         if not args.no_bypass:
             runs["bypass"] = summarise(run_clip(rows, True, settings, args.settle_s, args.tail_s))
         print_table(clip, switches, false, runs)
+        print_attribution(clip, runs["qp"])
         report[clip] = {"switches": switches, "false_switches": false, **runs}
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))

@@ -155,6 +155,9 @@ class BalanceController:
         self.last_problem: Problem | None = None
         self.ground_z = 0.0
         self.initialized = False
+        self._polygons: dict[tuple[str, ...], object] = {}
+        self._last_sides: tuple[str, ...] | None = None
+        self._last_measured: MeasuredState | None = None
 
     # --- state ---------------------------------------------------------------------------
     def reset(self, q=None, base_pos=None, base_quat=None) -> None:
@@ -210,6 +213,7 @@ class BalanceController:
         walk: WalkCommand | None = None,
         measured: MeasuredState | None = None,
         contacts: tuple[bool, bool] | None = None,
+        margins: bool = True,
     ) -> ControlOutput:
         """One control period.
 
@@ -220,6 +224,9 @@ class BalanceController:
             walk: a locomotion command; walked from double support, queued while busy.
             measured: robot state; initialises the QP model on the first call and gives the measured CoM margin.
             contacts: FSR (left, right) of the demonstrator; when given it decides the mode (seed 1 Table 2).
+            margins: compute the diagnostics' CoM margins now (model and measured: about a third of a
+                period's work); False leaves them NaN, for a caller that sends the command first
+                and asks ``margins()`` afterwards (balance-control does, off the latency path).
 
         Returns:
             ControlOutput with Theta_S for ACTUATED_JOINTS. A QP failure holds the last stable pose
@@ -248,11 +255,12 @@ class BalanceController:
             else:
                 requested = Mode.DOUBLE
         qp, d = self.qp, self.qp.data
+        self._polygons = {}  # hulls of the model's soles in this period's pre-solve state, by sides
         if self.gait is not None:
             plan = self.gait.tick(self._k)
             self._k += 1
         else:
-            snap = Snapshot(qp.com(), {s: self.feet.pose(d, s) for s in SIDES}, lambda sides: self.feet.polygon(d, sides),
+            snap = Snapshot(qp.com(), {s: self.feet.pose(d, s) for s in SIDES}, self._polygon,
                             self._measured_heights(measured) if self.machine.phase == Phase.LOWER else None)
             plan = self.machine.update(requested, snap)
         self._fix_feet(plan)
@@ -274,15 +282,34 @@ class BalanceController:
             self.gait = None
             self.machine.phase = Phase.DOUBLE
         self._double_s = self._double_s + self.settings.dt_s if plan.phase == Phase.DOUBLE else 0.0
-        sides = plan.polygon or plan.fixed
+        self._last_sides, self._last_measured = plan.polygon or plan.fixed, measured
         com = qp.com()
-        margin = self.feet.polygon(d, sides).distance_inside(com)
+        margin, measured_margin = self.margins() if margins else (math.nan, math.nan)
         diag = Diagnostics(plan.phase.value, self.machine.mode.value if self.gait is None else Mode.WALKING.value,
-                           margin, self._measured_margin(measured, sides), status, elapsed, held, error, com)
+                           margin, measured_margin, status, elapsed, held, error, com)
         q = qp.joints[self._act]
         cmd = q + self._droop(plan.fixed) if self.settings.droop_compensation else q
         cmd = np.clip(cmd, self._ctrl_lo, self._ctrl_hi)
         return ControlOutput(ACTUATED_JOINTS, cmd, v[qp.dof][self._act], q, diag)
+
+    def margins(self) -> tuple[float, float]:
+        """(model, measured) CoM distance inside the support polygon of the last step's feet [m]
+        (Diagnostics.com_margin_m / measured_com_margin_m; nan before a step or without a torso pose)."""
+        sides = self._last_sides
+        if sides is None:
+            return math.nan, math.nan
+        d = self.qp.data
+        return (self.feet.polygon(d, sides).distance_inside(self.qp.com()),
+                self._measured_margin(self._last_measured, sides))
+
+    def _polygon(self, sides: tuple[str, ...]):
+        """Support polygon of ``sides`` in the QP model's pre-solve state, built once per period
+        (the support machine and the CoM constraint ask for the same hull)."""
+        key = tuple(sides)
+        poly = self._polygons.get(key)
+        if poly is None:
+            poly = self._polygons[key] = self.feet.polygon(self.qp.data, key)
+        return poly
 
     def _droop(self, support: tuple[str, ...]) -> np.ndarray:
         """Setpoint offsets tau / kp [rad] that make the servos hold Theta_S under the static gravity
@@ -391,7 +418,7 @@ class BalanceController:
         # shape constant within a support mode, so the OSQP back end reuses its set-up solver.
         G, h = np.zeros((POLYGON_ROWS + 1, qp.nv)), np.full(POLYGON_ROWS + 1, 1e3)
         if plan.polygon is not None:
-            poly = self.feet.polygon(qp.data, plan.polygon).shrunk(plan.margin_m)
+            poly = self._polygon(plan.polygon).shrunk(plan.margin_m)
             com = qp.com()
             rows = np.arange(POLYGON_ROWS) % len(poly.offsets)
             dist = poly.offsets[rows] - poly.normals[rows] @ com[:2]

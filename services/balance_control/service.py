@@ -5,7 +5,11 @@ Timing. The loop runs on a grid of 1 / rate_hz [s] slots (the controller's perio
 at that slot, so the targets -> command hop costs one controller step, not up to a period. A step
 is never more than one period ahead of its slot and the grid keeps its pace, so the control rate
 is rate_hz on average and the gait's footstep and ZMP timing (counted in periods) hold; only the
-steps' spacing varies (between dt / 4 and 2 dt).
+steps' spacing varies (between dt / 4 and 2 dt). Targets that arrive while the next slot is
+already taken (the last step answered targets early) are answered as soon as that slot is one
+period away, not at the slot itself (which held them up to a period: p99 of on_targets -> command
+18.6 -> 8.2 ms at 30 Hz in scripts/bench_imitation_latency.py's loop runs, under load). The
+command is sent before the CoM margins for the health detail are computed (every 25th period).
 
 Holding. Targets older than ``stale_s`` by receive time (not by their stamps: hosts' clocks may
 differ) are stale: the controller's targets become its current stable pose Θ_S, so the robot
@@ -132,19 +136,19 @@ class BalanceControl:
         slot = time.monotonic()  # the next slot of the control grid
         last_step = -np.inf
         while not self.node.stopping:
+            self._wake.clear()  # set again by targets that arrive from here on
             now = time.monotonic()
-            if now < slot:
-                woke = self._wake.wait(slot - now)
-                self._wake.clear()
-                now = time.monotonic()
-                if now < slot:
-                    # answer new targets now with the next slot's step, unless that slot is already one period
-                    # ahead (the previous slot was taken early too): steps never run ahead of the grid by more
-                    if not (woke and self.settings.event_driven and now >= slot - period):
-                        continue
-                    if now - last_step < period / 4:
-                        time.sleep(last_step + period / 4 - now)
-                        now = time.monotonic()
+            if self._targets_new and self.settings.event_driven:  # new targets not stepped on yet
+                # answer with the next slot's step as soon as that is at most one period ahead of its slot
+                # (the previous slot may have been taken early already) and dt / 4 after the last step
+                due = max(slot - period, last_step + period / 4)
+            else:
+                due = slot
+            if now < due:
+                # targets arriving while waiting move ``due`` up: wait again until the new due time, not
+                # until the slot (waiting for the slot held such targets for up to a whole period)
+                self._wake.wait(due - now)
+                continue
             self.tick()
             last_step = now
             slot = slot + period if now - slot < period else now + period  # over a period late: restart the grid
@@ -206,7 +210,7 @@ class BalanceControl:
             measured = MeasuredState(dict(zip(s.names, s.positions)), np.asarray(s.base.position), np.asarray(s.base.quaternion))
         started = time.perf_counter()
         try:
-            out = controller.step(wanted, mode, walk, measured)
+            out = controller.step(wanted, mode, walk, measured, margins=False)
         except MimicError as exc:
             controller.pending = None  # a walk the planner refuses must not be retried every period
             self.node.error(f"controller step failed: {type(exc).__name__}: {exc}")
@@ -225,12 +229,14 @@ class BalanceControl:
                 self._failing = 0
             if self.node.status == "degraded":
                 self.node.status = "ok"  # recovered; last_error keeps the failure
-        self._last_diag = {"phase": diag.phase, "mode": diag.mode, "com_margin_m": diag.com_margin_m,
-                           "measured_com_margin_m": diag.measured_com_margin_m, "qp_status": diag.qp_status, "held": diag.held}
         self.command.send(origin_stamp_s=self._origin, robot="nao", names=out.names,
                           positions=tuple(out.positions.tolist()), velocities=tuple(out.velocities.tolist()))
         if targets is not None:
             self._answer_ms.append(1e3 * (time.monotonic() - received))
+        self._last_diag = {"phase": diag.phase, "mode": diag.mode, "qp_status": diag.qp_status, "held": diag.held}
+        if self.steps % _DETAIL_EVERY == 0:  # the margins only feed the health detail: after the command, not every period
+            model_m, measured_m = controller.margins()
+            self._last_diag |= {"com_margin_m": model_m, "measured_com_margin_m": measured_m}
 
     def _within_limits(self, walk: WalkCommand) -> WalkCommand:
         """The walk scaled down (direction kept) to the footstep planner's largest command, counted when it was."""

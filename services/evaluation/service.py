@@ -7,7 +7,7 @@ import time
 
 from services.evaluation.contract import CONTRACT, Settings
 from services.evaluation.nao_links import NaoSkeleton, to_camera
-from services.evaluation.similarity import LINKS, similarity
+from services.evaluation.similarity import LINKS, align_lower_torso, similarity
 from shared.bus import Node
 from shared.messages import JointTargets, RobotState, SkeletonFrame, SupportMode
 from shared.service import service_node
@@ -53,7 +53,10 @@ class Evaluation:
             return
         against, angles, base = pose
         robot = to_camera(self.robot.pose(angles, base_wxyz=base))
-        sim = similarity(frame.positions(), robot)
+        human = frame.positions()
+        if against == "targets":  # no robot: the mapping alone, with the person's lower-torso orientation
+            robot = align_lower_torso(robot, human)
+        sim = similarity(human, robot)
         self.out.send(
             origin_stamp_s=frame.header.origin_stamp_s,
             frame_index=frame.frame_index,

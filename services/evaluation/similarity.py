@@ -14,6 +14,8 @@ the person's convention with ``nao_links.to_camera`` or any frame whose ``up`` i
   V01), tibia in the thigh frame (knee axis N0-1-17 x V17-18, V18-17), head in the upper-torso
   frame of both shoulders, torso in the base frame (its mother is the ground).
   Right-side frames use mirrored cross products, the same on both bodies.
+* Mapping only (the mapped targets, no robot): ``align_lower_torso`` first gives the robot the
+  person's lower-torso orientation, since joint angles alone do not fix it.
 """
 
 from __future__ import annotations
@@ -96,6 +98,31 @@ def mother_frames(points: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     head = _frame(np.cross(shoulders, v12), v12)
     frames = arm + fore + thigh + tibia + [base_frames(p, up), head]
     return np.stack(frames, axis=-3)
+
+
+def lower_torso_frames(points: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) the lower torso's frame (rows X forward, Y left, Z = SpineBase -> SpineMid) of a
+    (..., 25, 3) skeleton: NAO's torso frame, and GA-LVVJ's lower-torso frame with both hips."""
+    v01 = _sub(points, "SpineBase", "SpineMid")
+    hips = _sub(points, "HipRight", "HipLeft")
+    return _frame(np.cross(hips, v01), v01)
+
+
+def align_lower_torso(robot: np.ndarray, human: np.ndarray) -> np.ndarray:
+    """``robot`` points turned about its SpineBase and moved onto the human's so that the two lower
+    torsos coincide (``lower_torso_frames``).
+
+    Why: the mapped joint angles alone leave the robot's torso orientation open; the balancer and
+    the ground decide it. Posing them with an upright torso charged every lean of the person's
+    pelvis to the mapping (the kick clip's "mapping only" WBF 0.69 upright, 0.89 aligned: the
+    person leans up to 85 degrees). Aligned, the mapping-only indexes judge the joint angles;
+    the robot's own figures (its measured torso orientation) are unchanged, seed 2 §6.
+    """
+    robot, human = np.asarray(robot, dtype=float), np.asarray(human, dtype=float)
+    turn = np.swapaxes(lower_torso_frames(human), -1, -2) @ lower_torso_frames(robot)
+    base_r = robot[..., J["SpineBase"]:J["SpineBase"] + 1, :]
+    base_h = human[..., J["SpineBase"]:J["SpineBase"] + 1, :]
+    return np.einsum("...ij,...kj->...ki", turn, robot - base_r) + base_h
 
 
 def link_vectors(points: np.ndarray) -> np.ndarray:

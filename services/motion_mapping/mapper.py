@@ -90,6 +90,13 @@ class FrameTargets(NamedTuple):
     change: ModeChange | None
     locomotion: LocomotionStep | None
 
+    @property
+    def walk(self) -> LocomotionStep | None:
+        """The locomotion command to send: this loop's step when it starts or continues the walking
+        mode (seed 2 §4.3); a step that meets the thresholds in a mode that may not walk is not one."""
+        step = self.locomotion
+        return step if step is not None and step.walk and self.mode == SupportMode.WALKING else None
+
 
 class SequenceTargets(NamedTuple):
     """A whole recording mapped (the batch path).

@@ -14,6 +14,13 @@ its reason) and whether the lower limbs may be imitated in this loop.
 * single -> double: the free foot below h0 for ``confirm_loops`` consecutive loops (§4.4).
 * FSR (seed 1 Table 2): (1, 1) both legs, (1, 0) left leg, (0, 1) right leg support, (0, 0) no
   contact (N/A: the mode is kept). FSRs are exact, so they switch at once.
+* FSR and walking: seed 1 has no walking mode (its Table 2 has none), so walking is seed 2's
+  locomotion rule (§4.3: both feet moved >= d0 or |ω| >= ω0 at a loop start). A walking person's
+  FSRs alternate between single and double support, so with FSRs the rule may start walking from
+  single support too (the height rule of §4.2, which keeps a walking person "double" in seed 2,
+  is what FSRs replace); while walking, the FSRs do not change the mode (each step would leave
+  walking, and the robot was then reported standing on one leg while it walked); the next loop
+  start that meets neither threshold hands back to the mode the FSRs read.
 """
 
 from __future__ import annotations
@@ -153,14 +160,15 @@ class ModeSwitch:
 
     def _update_fsr(self, left: bool, right: bool, feet_moved_m, step) -> ModeUpdate:
         change = None
-        if (left, right) in _FSR:
-            mode, reason = _FSR[(left, right)]
-            if mode == SupportMode.DOUBLE and self.mode in (SupportMode.DOUBLE, SupportMode.WALKING) and step is not None:
-                loco = self.settings.locomotion
-                mode, reason = (SupportMode.WALKING, step.reason(loco)) if step.walk else (SupportMode.DOUBLE, reason)
-            elif mode == SupportMode.DOUBLE and self.mode == SupportMode.WALKING:
-                mode = SupportMode.WALKING  # keep walking until a locomotion loop says otherwise
-            change = self._set(mode, reason)
+        loco = self.settings.locomotion
+        read = _FSR.get((left, right))  # None: no contact (N/A)
+        if step is not None and step.walk and self.mode != SupportMode.WALKING and read is not None:
+            change = self._set(SupportMode.WALKING, f"{step.reason(loco)} ({read[1]})")
+        elif step is not None and not step.walk and self.mode == SupportMode.WALKING:
+            mode, reason = read if read is not None else (SupportMode.DOUBLE, "FSR no contact")
+            change = self._set(mode, f"locomotion loop {step.reason(loco)}; {reason}")
+        elif read is not None and self.mode != SupportMode.WALKING:
+            change = self._set(*read)
         if self.mode == SupportMode.WALKING:
             return ModeUpdate(self.mode, change, False, "walking mode: the gait moves the legs")
         if self.mode == SupportMode.DOUBLE and max(feet_moved_m) >= self.settings.d0_small_m:

@@ -90,8 +90,8 @@ class MotionMapping:
             self.mode.send(origin_stamp_s=origin, frame_index=frame.frame_index, mode=mode, previous=previous,
                            changed=out.change is not None, reason=reason)
             self._mode_sent = now
-        if out.locomotion is not None and out.locomotion.walk:
-            step = out.locomotion
+        if out.walk is not None:
+            step = out.walk
             self.walk.send(origin_stamp_s=origin, frame_index=frame.frame_index, dx_m=step.dx_m, dy_m=step.dy_m, dtheta_rad=step.omega_rad)
 
 

@@ -134,3 +134,19 @@ def test_a_tilted_robot_base_lowers_wbf_but_not_llf(nao, limits):
     torso = LINKS.index("torso")
     assert s.wbf < 0.999 and s.wbf_links[torso] == pytest.approx(math.cos(0.3), abs=1e-9)
     assert np.allclose(np.delete(s.llf_links, torso), 1.0, atol=1e-9)
+
+
+def test_aligning_the_lower_torsos_leaves_only_the_joint_angles_to_judge():
+    """The same NAO pose seen with a leaning, turned torso and posed upright: WBF < 1 as they are,
+    1 once align_lower_torso gives the upright one the other's lower-torso orientation (LLF is 1 both ways
+    except the torso link, whose mother is the ground)."""
+    from services.evaluation.nao_links import NaoSkeleton, to_camera
+    from services.evaluation.similarity import align_lower_torso
+
+    nao = NaoSkeleton.default()
+    angles = {"LHipPitch": -0.6, "LKneePitch": 0.8, "LShoulderPitch": 0.3, "RElbowRoll": 0.9, "RShoulderRoll": -0.5}
+    leaning = to_camera(nao.pose(angles, base_wxyz=[0.9, 0.3, 0.1, 0.05]), yaw=0.7)
+    upright = to_camera(nao.pose(angles))
+    assert similarity(leaning, upright).wbf < 0.95
+    aligned = similarity(leaning, align_lower_torso(upright, leaning))
+    assert aligned.wbf == pytest.approx(1.0, abs=1e-9) and aligned.llf == pytest.approx(1.0, abs=1e-9)

@@ -120,3 +120,15 @@ def test_ga_lvvj_targets_equal_the_pose_in_double_support(nao, limits):
     out = MotionMapper(limits).step(to_camera(nao.pose(POSE)), 0.0)
     for n in JOINTS:
         assert out.angles[n] == pytest.approx(POSE.get(n, 0.0), abs=1e-9), n
+
+
+def test_a_walk_command_is_sent_only_in_walking_mode():
+    """FrameTargets.walk: a loop step meeting the thresholds is the command in walking mode, none in single support."""
+    from services.motion_mapping.locomotion import LocomotionStep
+    from services.motion_mapping.mapper import FrameTargets
+
+    step = LocomotionStep(0.5, 0.2, 0.0, 0.2, 0.2, turn=True, move=True)
+    walking = FrameTargets({}, (), (), "", SupportMode.WALKING, None, step)
+    single = walking._replace(mode=SupportMode.SINGLE_LEFT)
+    still = walking._replace(locomotion=step._replace(turn=False, move=False))
+    assert walking.walk is step and single.walk is None and still.walk is None

@@ -90,3 +90,29 @@ def test_settings_refuse_h0_prime_not_below_h0():
     """h0' must be smaller than h0."""
     with pytest.raises(ValueError, match="h0_small_m < h0_m"):
         ModeSwitchSettings(h0_m=0.05, h0_small_m=0.06)
+
+
+WALK_STEP = LocomotionStep(0.0, 0.3, 0.0, 0.3, 0.25, turn=False, move=True)
+STILL_STEP = LocomotionStep(0.0, 0.0, 0.0, 0.0, 0.0, turn=False, move=False)
+
+
+def test_with_fsrs_a_walking_step_walks_from_single_support_and_steps_do_not_leave_walking():
+    """FSR left only + a loop start whose feet both moved >= d0: walking; the FSRs alternating while walking
+    keep it; a still loop start hands back to the FSRs' reading (right support here)."""
+    s = ModeSwitch()
+    assert s.update(0.0, contacts=(True, False)).mode == SupportMode.SINGLE_LEFT
+    u = s.update(0.0, step=WALK_STEP, contacts=(True, False))
+    assert u.mode == SupportMode.WALKING and "both feet moved" in u.change.reason and not u.legs_enabled
+    for c in [(False, True), (True, True), (True, False), (False, False)]:
+        assert s.update(0.0, contacts=c).mode == SupportMode.WALKING
+    u = s.update(0.0, step=STILL_STEP, contacts=(False, True))
+    assert u.mode == SupportMode.SINGLE_RIGHT and u.change.previous == SupportMode.WALKING
+
+
+def test_without_fsrs_a_walking_step_in_single_support_does_not_walk():
+    """Seed 2 §4.3: walking starts from double support; in single support (left foot up) the step is ignored."""
+    s = ModeSwitch()
+    for _ in range(3):
+        s.update(0.08)
+    assert s.mode == SupportMode.SINGLE_RIGHT
+    assert s.update(0.08, step=WALK_STEP).mode == SupportMode.SINGLE_RIGHT

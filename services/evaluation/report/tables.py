@@ -16,7 +16,7 @@ from services.evaluation.joint_errors import KEY_JOINTS, JointError, joint_error
 from services.evaluation.report.align import Timeline
 from services.evaluation.report.load import RunLog
 from services.evaluation.report.margin import Fall, com_margins, falls
-from services.evaluation.similarity import LINKS, similarity
+from services.evaluation.similarity import LINKS, align_lower_torso, similarity
 from shared.robots.nao import NAO_JOINTS
 
 Columns = dict[str, np.ndarray]
@@ -54,7 +54,8 @@ def _from_reports(run: RunLog, tl: Timeline, against: str) -> FrameSimilarity | 
 
 def _computed(run: RunLog, tl: Timeline, against: str = "state") -> FrameSimilarity:
     """Seed 2 eqs. 37-41 on the logged skeleton and the aligned robot pose (no report in the log): the
-    state (joints and torso orientation) or, for "targets", the mapped targets posed upright (mapping only)."""
+    state (joints and torso orientation) or, for "targets", the mapped targets with the person's lower-torso
+    orientation (mapping only, ``similarity.align_lower_torso``)."""
     from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: PLC0415 - needs a model
 
     n = len(tl)
@@ -73,14 +74,15 @@ def _computed(run: RunLog, tl: Timeline, against: str = "state") -> FrameSimilar
         angles = {name: float(q[j]) for name, j in _J.items() if np.isfinite(q[j])}
         quat = robot_track.base_quat[r] if against == "state" else np.full(4, np.nan)
         pts = robot.pose(angles, base_wxyz=quat if np.all(np.isfinite(quat)) else None)
-        res = similarity(sk.positions[i], to_camera(pts))
+        human, posed = sk.positions[i], to_camera(pts)
+        res = similarity(human, posed if against == "state" else align_lower_torso(posed, human))
         out.wbf[t], out.llf[t], out.wbf_links[t], out.llf_links[t] = res.wbf, res.llf, res.wbf_links, res.llf_links
     return out
 
 
 def frame_similarity(run: RunLog, tl: Timeline, against: str = "state") -> FrameSimilarity:
     """Similarity per frame from the log's reports (``against`` = "state" or "targets"), else computed
-    (for "targets": the mapping alone, the mapped angles posed upright)."""
+    (for "targets": the mapping alone, the mapped angles with the person's lower-torso orientation)."""
     got = _from_reports(run, tl, against)
     return got if got is not None else _computed(run, tl, against)
 
