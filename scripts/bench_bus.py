@@ -6,9 +6,12 @@ Publisher (this process) -> zenoh router (its own process) -> subscriber (its ow
 * ``raw``   : bytes put by a zenoh publisher, stamp read in the subscriber's zenoh callback
               (the transport alone: the baseline);
 * ``mimic`` : a SkeletonFrame built, validated and encoded by shared.bus.Publisher, decoded and
-              validated by a shared.bus.Node and handed to the consumer thread (what a service sees).
+              validated by a shared.bus.Node and handed to the consumer's worker thread (the default
+              delivery: what a service with real work per message sees);
+* ``inline``: the same, with the consumer called on zenoh's thread (``subscribe(..., inline=True)``,
+              what balance-control and the simulation use for their mailbox inputs).
 
-Prints p50/p99/p99.9 latency and loss per path and rate, and the mimic/raw ratio of medians.
+Prints p50/p99/p99.9 latency and loss per path and rate, and the ratios of medians to raw.
 Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
 """
 
@@ -37,6 +40,7 @@ from shared.settings import ServiceSettings  # noqa: E402
 KEY = "mimic/capture/skeleton"
 RAW_KEY = "bench/raw"
 STOP = b"STOP"
+MODES = ("raw", "mimic", "inline")
 CONTRACT = Contract(
     name="bench", host="control", module="scripts.bench_bus", summary="bus benchmark", settings=ServiceSettings,
     consumes=(Port("capture/skeleton", latest=False),), produces=(Port("capture/skeleton"),),
@@ -69,7 +73,7 @@ def subscriber(endpoint: str, mode: str, out: str) -> None:
         settings = ServiceSettings(router=endpoint, instance="bench-sub")
         session = open_session(settings)
         node = Node(session, CONTRACT, settings)
-        node.subscribe("capture/skeleton", lambda m: latencies.append(time.time() - m.header.stamp_s))
+        node.subscribe("capture/skeleton", lambda m: latencies.append(time.time() - m.header.stamp_s), inline=mode == "inline")
 
         def on_stop(sample: zenoh.Sample) -> None:
             nonlocal done
@@ -99,7 +103,7 @@ def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path)
     size = len(SkeletonFrame.build(**fields[0]).model_dump_json())
     with zenoh.open(zenoh_config(endpoint)) as session:
         raw_pub = session.declare_publisher(RAW_KEY)
-        if mode == "mimic":
+        if mode != "raw":
             settings = ServiceSettings(router=endpoint, instance="bench-pub")
             node = Node(session, CONTRACT, settings)
             pub = node.publisher("capture/skeleton")
@@ -117,7 +121,7 @@ def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path)
         time.sleep(0.3)
         raw_pub.put(STOP)
         child.wait(30)
-        if mode == "mimic":
+        if mode != "raw":
             node.close()
     return np.load(out + ".npy"), n
 
@@ -148,14 +152,15 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             medians: dict[tuple[str, float], float] = {}
             for rate in args.rates:
-                for mode in ("raw", "mimic"):
+                for mode in MODES:
                     lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp))
                     ms = lat * 1e3
                     p50, p99, p999 = np.percentile(ms, [50, 99, 99.9]) if len(ms) else (np.nan,) * 3
                     medians[(mode, rate)] = p50
                     print(f"{mode:<6}{rate:>8g}{sent:>7}{100 * (1 - len(lat) / sent):>8.2f}{p50:>9.3f}{p99:>9.3f}{p999:>10.3f}{ms.max():>9.3f}")
             for rate in args.rates:
-                print(f"mimic/raw median ratio at {rate:g} Hz: {medians[('mimic', rate)] / medians[('raw', rate)]:.2f}x")
+                print(f"median ratio at {rate:g} Hz: mimic/raw {medians[('mimic', rate)] / medians[('raw', rate)]:.2f}x, "
+                      f"inline/raw {medians[('inline', rate)] / medians[('raw', rate)]:.2f}x")
     finally:
         router.terminate()
         router.wait(10)

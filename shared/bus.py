@@ -112,10 +112,9 @@ class _Delivery:
     an unconsumed one.
     """
 
-    def __init__(self, key: str, callback: Callable[[Message], None], latest: bool, on_error: Callable[[str], None]):
+    def __init__(self, key: str, callback: Callable[[Message], None], latest: bool):
         self.key = key
-        self._callback = callback
-        self._on_error = on_error
+        self._callback = callback  # reports its own faults (Node._guarded)
         self._latest = latest
         self.dropped = 0
         if latest:
@@ -164,13 +163,7 @@ class _Delivery:
             item = self._take()
             if item is _STOP:
                 return
-            try:
-                self._callback(item)
-            except MimicError as exc:
-                self._on_error(f"{type(exc).__name__}: {exc}")
-            except Exception as exc:  # a consumer bug must not kill the input thread; it is reported
-                log.exception("consumer failed")
-                self._on_error(f"{type(exc).__name__}: {exc}")
+            self._callback(item)
 
     def stop(self) -> None:
         if self._latest:
@@ -260,17 +253,25 @@ class Node:
         return pub
 
     def subscribe(self, topic: str, callback: Callable[[Message], None],
-                  on_reject: Callable[[bytes, str], None] | None = None) -> None:
-        """Decode ``topic`` with its model; deliver valid messages to ``callback`` on a worker thread.
+                  on_reject: Callable[[bytes, str], None] | None = None, *, inline: bool = False) -> None:
+        """Decode ``topic`` with its model and deliver valid messages to ``callback``.
 
-        ``on_reject(payload, reason)``, when given, is also called (on zenoh's thread) for every
-        payload that was rejected, so a service can answer the sender (e.g. a goal's status).
+        By default on a worker thread of its own (latest-value or FIFO per the port), so a slow
+        consumer never holds up zenoh's receive thread. ``inline=True`` calls ``callback`` on zenoh's
+        receive thread instead, one thread wake-up less per message: only for a callback that just
+        leaves the message in a mailbox and returns (a slow inline callback delays every input of
+        the session). ``on_reject(payload, reason)``, when given, is also called (on zenoh's thread)
+        for every payload that was rejected, so a service can answer the sender (e.g. a goal's status).
         """
         port = self.contract.port(topic)
         key = self.keys.topic(topic)
-        delivery = _Delivery(key, callback, port.latest, self.error)
-        self._deliveries.append(delivery)
         model = port.model
+        if inline:
+            deliver = self._guarded(callback)
+        else:
+            delivery = _Delivery(key, self._guarded(callback), port.latest)
+            self._deliveries.append(delivery)
+            deliver = delivery.offer
 
         def on_sample(sample: zenoh.Sample) -> None:
             try:
@@ -281,11 +282,26 @@ class Node:
                     on_reject(sample.payload.to_bytes(), str(exc))
                 return
             self.count_in(key)
-            delivery.offer(message)
+            deliver(message)
 
         sub = self.session.declare_subscriber(key, on_sample)
         self._closers.append(sub.undeclare)
-        self._closers.append(delivery.stop)
+        if not inline:
+            self._closers.append(delivery.stop)
+
+    def _guarded(self, callback: Callable[[Message], None]) -> Callable[[Message], None]:
+        """``callback`` with its faults reported as the node's errors (a consumer bug must not kill zenoh's thread)."""
+
+        def call(message: Message) -> None:
+            try:
+                callback(message)
+            except MimicError as exc:
+                self.error(f"{type(exc).__name__}: {exc}")
+            except Exception as exc:  # a consumer bug must not kill the input thread; it is reported
+                log.exception("consumer failed")
+                self.error(f"{type(exc).__name__}: {exc}")
+
+        return call
 
     def request(self, verb: str, handler: Callable[[dict[str, Any]], Any]) -> None:
         """Answer ``<root>/service/<name>/<verb>`` queries: JSON body in, JSON reply out; errors replied."""

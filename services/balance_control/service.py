@@ -279,10 +279,11 @@ class BalanceControl:
 def main(settings: Settings) -> None:
     with service_node(CONTRACT, settings) as node:
         service = BalanceControl(node, settings)
-        node.subscribe("nao/state", service.on_state)
-        node.subscribe("nao/mode", service.on_mode)
-        node.subscribe("nao/walk", service.on_walk)
-        node.subscribe("nao/targets", service.on_targets)
+        # the callbacks only fill the control loop's mailboxes: inline, one thread hand-off less per input
+        node.subscribe("nao/state", service.on_state, inline=True)
+        node.subscribe("nao/mode", service.on_mode, inline=True)
+        node.subscribe("nao/walk", service.on_walk, inline=True)
+        node.subscribe("nao/targets", service.on_targets, inline=True)
         node.request("reset", service.reset)
         service._publish_detail()
         node.ready()

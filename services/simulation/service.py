@@ -318,7 +318,7 @@ def main(settings: Settings) -> None:
     with service_node(contract_for(settings.robot), settings) as node:
         service = Simulation(node, settings)
         try:
-            node.subscribe(f"{settings.robot}/command", service.on_command)
+            node.subscribe(f"{settings.robot}/command", service.on_command, inline=True)  # a mailbox: no worker thread
             node.request("reset", service.reset)
             node.request("step", service.step)
             node.request("render", service.render)

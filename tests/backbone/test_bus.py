@@ -111,6 +111,33 @@ def test_a_slow_consumer_of_a_control_input_sees_the_newest_sample_and_drops_the
         s.close()
 
 
+def test_an_inline_callback_runs_on_zenoh_s_thread_gets_every_message_and_its_faults_are_reported(router, session):
+    s, node = _node(router)
+    got: list[tuple[float, str]] = []
+
+    def mailbox(message):
+        if message.dx_m < 0:
+            raise ValueError("negative walk")
+        got.append((message.dx_m, threading.current_thread().name))
+
+    try:
+        node.subscribe("nao/walk", mailbox, inline=True)
+        time.sleep(0.3)
+        for dx in (0.1, -1.0, 0.2, 0.3):
+            _put(session, "mimic/nao/walk", codec.encode(LocomotionCommand.build(frame_index=0, dx_m=dx, dy_m=0.0, dtheta_rad=0.0)))
+        deadline = time.monotonic() + 5
+        while len(got) < 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert [dx for dx, _ in got] == [0.1, 0.2, 0.3]
+        assert not any(name.startswith("deliver-") for _, name in got)  # no worker thread of the node's
+        health = query_json(session, "mimic/service/probe/health")
+        assert health["messages_in"] == {"mimic/nao/walk": 4}
+        assert health["status"] == "degraded" and "ValueError: negative walk" in health["last_error"]
+    finally:
+        node.close()
+        s.close()
+
+
 def test_requests_reply_json_and_bad_bodies_are_rejected(router, session):
     s, node = _node(router)
     try:
