@@ -1,7 +1,8 @@
 """Evaluate Jaco2 reach planners (seed 0 Tables 3–5, Figs. 17–18): markdown tables, JSON and PNGs.
 
 Run: .venv/bin/python scripts/evaluate_reach.py [--policy models/policies/jaco2_reach] [--baseline dls]
-         [--per-octant 200] [--heldout 1000] [--seed 20261213] [--stop-on all_hold,reached] --out runs/reach_eval
+         [--per-octant 200] [--heldout 1000] [--seed 20261213] [--stop-on all_hold,reached] [--no-rule-feasible]
+         --out runs/reach_eval
 """
 
 from __future__ import annotations
@@ -31,11 +32,15 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"comma-separated planner stop rules, one evaluation each ({', '.join(STOP_CHOICES)}; "
                              "all_hold: stop at the first waypoint reached with every rule held, reached: within 1 cm, "
                              "never: always T steps)")
+    parser.add_argument("--no-rule-feasible", action="store_true",
+                        help="skip the rule-feasible subsets (targets the rule planner finds a human-like pose for; "
+                             "~20 ms per target to decide)")
     args = parser.parse_args(argv)
     stops = args.stop_on.split(",")
     if not stops or any(s not in STOP_CHOICES for s in stops):
         parser.error(f"--stop-on takes {', '.join(STOP_CHOICES)}; got {args.stop_on!r}")
-    base = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed)
+    base = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed,
+                   rule_feasible=not args.no_rule_feasible)
     planners: list[tuple[str, object]] = []
     policy_dir = args.policy or (DEFAULT_POLICY if Path(DEFAULT_POLICY, "policy.json").is_file() else None)
     policy_dir = None if policy_dir == "none" else policy_dir

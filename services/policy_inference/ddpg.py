@@ -3,6 +3,15 @@
 Hand-written rather than SB3's so the HER details that make it sample-efficient (shared obs/goal
 normalisers fed with relabelled goals, target-Q clipping, action L2 penalty, a goal-minus-achieved
 input feature) are ours to choose; see ``DDPGConfig`` for each choice and why.
+
+Extension (documented, optional): learning from demonstrations as Nair et al. 2018 ("Overcoming
+Exploration in Reinforcement Learning with Demonstrations"). ``update`` then takes a second
+minibatch from a separate demonstration buffer (HER-relabelled like the agent's own): both
+minibatches train the critic and the actor's −Q term, and the actor gets a behaviour-cloning loss
+‖π(s) − a_demo‖² on the demo samples that keep their original goal, optionally gated by the
+Q-filter (only where Q(s, a_demo) > Q(s, π(s)), so a demonstrator worse than the actor stops
+pulling it back). Optional BC-only pretraining on the demos is in train.py.
+SB3 has no demonstration buffer or BC loss for DDPG, one more reason the loop is ours.
 """
 
 from __future__ import annotations
@@ -93,6 +102,14 @@ class DDPGConfig:
         log_distance: also feed ln(max(‖desired − achieved‖, 1e-3 m)) to both nets. A reward like
             seed 0's r1 = −ln(100·d) makes Q close to linear in ln d; from the raw delta alone a
             ReLU net must build that steep curve at 1 cm, where 1 cm is ~0.05 normalised units.
+        bc_weight: weight of the behaviour-cloning loss (squared action error summed over action
+            dimensions, mean over the demo samples) against the −Q term's 1 (Nair et al. 2018);
+            0: no BC. On the Jaco2 reach env 1 keeps DDPG's learning and shifts the poses towards
+            the demonstrator's; 20 and more slowed learning down (models/policies/jaco2_reach).
+        q_filter: apply BC only where the critic rates the demo action above the actor's (Nair's
+            Q-filter). Off for the reach env: its learner reward hardly values the human rules,
+            so the critic prefers faster rule-breaking actions and the filter would switch off
+            the rules' only teacher.
     """
 
     hidden: tuple[int, ...] = (256, 256, 256)
@@ -113,6 +130,8 @@ class DDPGConfig:
     target_noise: float = 0.0
     z4: Z4Symmetry | None = None
     log_distance: bool = False
+    bc_weight: float = 0.0
+    q_filter: bool = True
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -237,9 +256,22 @@ class DDPGAgent:
         pick = rng.uniform(size=u.shape[:-1] + (1,)) < self.config.random_eps
         return np.where(pick, random_u, u).astype(np.float32)
 
-    def update(self, batch: Batch) -> tuple[float, float]:
-        """One gradient step on critic and actor; returns (critic_loss, actor_loss)."""
+    def update(self, batch: Batch | None, demo: Batch | None = None, demo_bc: np.ndarray | None = None,
+               q_filter: bool | None = None, bc_only: bool = False) -> tuple[float, float]:
+        """One gradient step on critic and actor; returns (critic_loss, actor_loss).
+
+        With ``demo`` (a minibatch from the demonstration buffer; ``batch`` None: demos only) both
+        train the critic and the −Q term; ``demo_bc`` (bool per demo sample, default all) marks the samples the BC
+        loss applies to (those with their original goal), weighted by ``bc_weight`` and Q-filtered
+        unless ``q_filter`` (default: the config's) is False. ``bc_only``: the actor's loss is the
+        BC term alone (pretraining, while the critic's Q is still meaningless); the critic still
+        takes its TD step.
+        """
         cfg = self.config
+        if batch is None and demo is None:
+            raise ValueError("update needs a batch, a demo batch or both")
+        if demo is not None:
+            batch = demo if batch is None else Batch(*(np.concatenate([a, b]) for a, b in zip(batch, demo)))
         x = torch.from_numpy(self.features(batch.obs, batch.ag, batch.goal))
         x2 = torch.from_numpy(self.features(batch.obs_next, batch.ag_next, batch.goal))
         a = torch.from_numpy(batch.action.astype(np.float32))
@@ -259,7 +291,18 @@ class DDPGAgent:
         critic_loss.backward()
         self.critic_opt.step()
         u = self.actor(x)
-        actor_loss = -self.critic(torch.cat([x, u], dim=1))[:, 0].mean() + cfg.action_l2 * u.pow(2).mean()
+        q_pi = self.critic(torch.cat([x, u], dim=1))[:, 0]
+        actor_loss = torch.zeros(()) if bc_only else -q_pi.mean() + cfg.action_l2 * u.pow(2).mean()
+        if demo is not None and (cfg.bc_weight > 0 or bc_only):
+            n_demo = len(demo.action)
+            mask = torch.ones(n_demo, dtype=torch.bool) if demo_bc is None else torch.from_numpy(np.asarray(demo_bc, bool))
+            u_d, a_d, x_d = u[-n_demo:], a[-n_demo:], x[-n_demo:]
+            if cfg.q_filter if q_filter is None else q_filter:
+                with torch.no_grad():
+                    q_demo = self.critic(torch.cat([x_d, a_d], dim=1))[:, 0]
+                mask = mask & (q_demo > q_pi[-n_demo:].detach())
+            bc = ((u_d - a_d).pow(2).sum(dim=1) * mask.float()).sum() / n_demo
+            actor_loss = actor_loss + (bc if bc_only else cfg.bc_weight * bc)
         self.actor_opt.zero_grad()
         actor_loss.backward()
         self.actor_opt.step()

@@ -58,7 +58,13 @@ class WorkingRegion:
     Defaults keep targets where the human rules can all hold: for 58 of 60 sampled targets (57 of
     60 from READY_POSE) a least-squares search (10 restarts, joint travel ≤ 20 × 0.15 rad from the
     start) found a pose within 1 cm with α1′, α2′, wrist order and β1′ satisfied; with elevations
-    up to 35° only 53 of 60 (near, high targets force α1′ < 0.59 rad).
+    up to 35° only 53 of 60 (near, high targets force α1′ < 0.59 rad). The rule planner of
+    demos.RulePlanner (least squares from 6 starts, travel ≤ 19 × 0.9 × 0.15 rad) solves 500 of
+    513 targets drawn for `generate_demos(500, seed=2)` (97.5 %); the 4 it missed of 204 for
+    `generate_demos(200, seed=0)` are near and high (0.45–0.51 m from the shoulder, z ≥ 0.39 m);
+    36 of the evaluation's 1 000 held-out targets are infeasible. The evaluation judges the rules
+    on the rule-feasible subset of its targets (evaluate.rule_feasible); training samples the
+    whole sector.
     """
 
     radius_m: tuple[float, float] = (0.45, 0.78)  # distance from the shoulder point

@@ -5,7 +5,13 @@ What is measured, for one planner (a policy rolled out by `rollout.ReachPlanner`
   from the env's WorkingRegion with a Generator seeded by EVAL_SEED (training draws its goals
   from reset seeds of its own Generator, so these targets are held out). Success = final error
   ≤ 1 cm without collision.
-- Among successes, each human rule (HUMAN_RULES) held at every step after the start and at the end.
+- Among successes, each human rule (HUMAN_RULES) held at every step after the start, kept once
+  held, and at the end.
+- The same on the *rule-feasible* subsets (``rule_feasible``): the targets for which the rule
+  planner (demos.RulePlanner) finds a pose within 2 mm with every rule held and the travel the
+  episode allows. The others (16 of the 800 per-octant and 36 of the 1 000 held-out targets)
+  have no human-like pose the planner finds, so the rules cannot be expected there; the rules
+  goal is judged on this subset: the same draws minus the infeasible ones.
 - Tables 3 and 4 for the seed's G1–G4: [min, max] of each joint and of α1′, α2′ over the waypoints.
 - Fig. 17 (elbow vs wrist points along the octant's front axis per step) and Fig. 18 (β1′ against
   the distance to the goal) as PNGs (matplotlib, Agg backend).
@@ -46,6 +52,25 @@ class EvalSettings:
     seed: int = EVAL_SEED
     targets: dict = field(default_factory=lambda: dict(SEED_TARGETS))
     rollout: RolloutSettings = field(default_factory=RolloutSettings)
+    rule_feasible: bool = True  # also summarise the rule-feasible subsets (~20 ms per target)
+
+
+_FEASIBLE: dict[tuple, bool] = {}  # goal → a human-like pose exists (the planner is deterministic)
+
+
+def rule_feasible(goals: np.ndarray, settings: RolloutSettings) -> np.ndarray:
+    """Boolean mask: goals [m] (N, 3) for which demos.RulePlanner finds a human-like final pose."""
+    from services.policy_inference.demos import RulePlanner
+
+    planner = None
+    out = []
+    for g in np.asarray(goals, float).reshape(-1, 3):
+        key = (tuple(np.round(g, 12)), settings.env.start_pose, settings.env.max_delta_rad, settings.env.max_steps)
+        if key not in _FEASIBLE:
+            planner = planner or RulePlanner(settings.env)
+            _FEASIBLE[key] = planner.solve(g) is not None
+        out.append(_FEASIBLE[key])
+    return np.array(out, bool)
 
 
 def sample_targets(settings: EvalSettings) -> tuple[dict[int, np.ndarray], np.ndarray]:
@@ -125,12 +150,22 @@ def evaluate(policy: object, settings: EvalSettings | None = None, name: str = "
         except GoalRejected as exc:
             rejected[label] = {"goal": list(g), "reason": exc.reason, "detail": exc.detail}
     all_octants = [r for rs in by_octant.values() for r in rs]
+    feasible = {}
+    if settings.rule_feasible:
+        octant_goals = np.concatenate([per[k] for k in rules.OCTANTS])
+        m_oct, m_held = rule_feasible(octant_goals, settings.rollout), rule_feasible(held, settings.rollout)
+        feasible = {
+            "octants_all_rule_feasible": summarize([r for r, ok in zip(all_octants, m_oct) if ok]),
+            "heldout_rule_feasible": summarize([r for r, ok in zip(heldout, m_held) if ok]),
+            "rule_infeasible_dropped": {"octants": int((~m_oct).sum()), "heldout": int((~m_held).sum())},
+        }
     report = {
         "policy": name,
         "seed": settings.seed,
         "per_octant": {str(k): summarize(rs) for k, rs in by_octant.items()},
         "octants_all": summarize(all_octants),
         "heldout": summarize(heldout),
+        **feasible,
         "targets": {n: target_report(r) for n, r in targets.items()},
         "targets_rejected": rejected,
         "ms_per_step": 1e3 * wall / max(steps, 1),
@@ -158,12 +193,24 @@ def markdown(reports: list[dict]) -> str:
         a, h = rep["octants_all"], rep["heldout"]
         out.append(f"| {rep['policy']} | all | {a['n']} | {a['successes']} | {_pct(a['success_rate'])} | 89.88 % |")
         out.append(f"| {rep['policy']} | held-out | {h['n']} | {h['successes']} | {_pct(h['success_rate'])} | – |")
+        for label, key in (("all, rule-feasible", "octants_all_rule_feasible"), ("held-out, rule-feasible", "heldout_rule_feasible")):
+            if key in rep:
+                f = rep[key]
+                out.append(f"| {rep['policy']} | {label} | {f['n']} | {f['successes']} | {_pct(f['success_rate'])} | – |")
+    for rep in reports:
+        if "rule_infeasible_dropped" in rep:
+            d = rep["rule_infeasible_dropped"]
+            out.append(f"\n{rep['policy']}: rule-feasible sets drop the {d['octants']} per-octant and {d['heldout']} held-out "
+                       "targets for which the rule planner finds no human-like pose.")
     out += ["", "### Human rules among successes: held at every step after the start / kept once held / at the end", "",
             "| planner | set | " + " | ".join(HUMAN_RULES)
             + " | all at end | all kept once held + at end | all at every step | median error | p95 error |",
             "|---|---|" + "---|" * (len(HUMAN_RULES) + 5)]
     for rep in reports:
-        for label, s in (("octants", rep["octants_all"]), ("held-out", rep["heldout"])):
+        sets = [("octants", rep["octants_all"]), ("held-out", rep["heldout"])]
+        sets += [(label, rep[key]) for label, key in (("octants, rule-feasible", "octants_all_rule_feasible"),
+                                                      ("held-out, rule-feasible", "heldout_rule_feasible")) if key in rep]
+        for label, s in sets:
             cells = [f"{_pct(s['every_step_rate'][k])} / {_pct(s['kept_once_held_rate'][k])} / {_pct(s['at_end_rate'][k])}"
                      for k in HUMAN_RULES]
             err = s["final_error_m"]

@@ -1,5 +1,10 @@
 """DDPG + HER training loop (seed 0 Algorithm 1): seeded, checkpointed, resumable, logged, evaluated.
 
+Optional demonstrations (Nair et al. 2018; ``TrainConfig.demo_episodes``, ``DDPGConfig.bc_weight``):
+a ``make_demos`` function fills a second HER buffer before training, and every update adds demo
+samples with a behaviour-cloning loss (see ddpg.py). The reach config uses 200 rule-planner demos
+(demos.py).
+
 Determinism: one numpy Generator drives everything random in training (episode reset seeds,
 exploration noise, minibatch sampling) and is checkpointed with the agent, optimisers, normalisers
 and buffer, so a resumed run continues exactly as the uninterrupted one. Evaluation uses its own
@@ -59,6 +64,18 @@ class TrainConfig:
             success judged at the last step.
         terminal_reward: the same with "reached" meaning the env's unclipped reward is at least
             this (the reach env's rt = 10: reached with every human rule held).
+        demo_episodes: demonstrations generated before training by ``train``'s ``make_demos``
+            (Nair et al. 2018; 0: none). Their env steps count towards ``steps`` and their
+            generation time towards ``train_s``, so budgets compare with a run without demos. A
+            resumed run keeps the demonstrations stored in its checkpoint.
+        demo_batch_size: demonstration samples added to every minibatch (HER-relabelled as the
+            agent's own; BC on those that keep their original goal, see DDPGConfig.bc_weight).
+        demo_n_sampled_goal: k of the demonstration buffer's HER relabelling (1: half the demo
+            samples keep their goal and get the BC loss, half are relabelled for the critic).
+        bc_pretrain_updates: updates on demonstration minibatches alone before the first episode
+            (critic TD step; the actor on the BC loss alone, since the critic's Q means nothing yet;
+            targets averaged every 20 updates as in the loop), so exploration starts from the
+            demonstrator's behaviour instead of a random actor; counted in ``train_s``.
     """
 
     steps: int = 40_000
@@ -75,6 +92,10 @@ class TrainConfig:
     reward_clip: tuple[float, float] | None = None
     success_terminal_m: float | None = None
     terminal_reward: float | None = None
+    demo_episodes: int = 0
+    demo_batch_size: int = 64
+    demo_n_sampled_goal: int = 1
+    bc_pretrain_updates: int = 0
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
 
 
@@ -130,9 +151,17 @@ def evaluate(env: gym.Env, agent: DDPGAgent, n: int, seed: int, horizon: int,
     return float(np.mean(success)), np.array(dist), float(np.mean(ended))
 
 
+DemoMaker = Callable[[int, int], list[dict]]
+
+
 def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | str,
-          resume: bool = False, progress: bool = True, meta: dict | None = None) -> TrainResult:
-    """Train DDPG+HER on a goal env; writes log.csv, log.json, checkpoint.pt, policy/ and best/."""
+          resume: bool = False, progress: bool = True, meta: dict | None = None,
+          make_demos: DemoMaker | None = None) -> TrainResult:
+    """Train DDPG+HER on a goal env; writes log.csv, log.json, checkpoint.pt, policy/ and best/.
+
+    With ``config.demo_episodes`` > 0, ``make_demos(n, seed)`` returns n demonstration episodes
+    (``rollout``'s dict format) for a separate HER buffer (see DDPGConfig.bc_weight).
+    """
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -153,7 +182,17 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
                        success_radius=config.success_terminal_m, terminal_fn=terminal_fn)
     rng = np.random.default_rng(config.seed)
     s = {"steps": 0, "episodes": 0, "train_s": 0.0, "rows": [], "returns": [], "losses": [],
-         "next_eval": config.eval_every, "next_ckpt": config.checkpoint_every or config.steps, "best": -1.0}
+         "next_eval": config.eval_every, "next_ckpt": config.checkpoint_every or config.steps, "best": -1.0,
+         "demo_steps": 0, "demo_s": 0.0}
+    def demo_buffer(capacity: int) -> HerBuffer:
+        return HerBuffer(capacity, horizon, *dims, reward_fn, config.demo_n_sampled_goal,
+                         success_radius=config.success_terminal_m, terminal_fn=terminal_fn)
+
+    demos = None
+    if config.demo_episodes > 0 and not resume:
+        if make_demos is None:
+            raise MimicError(f"demo_episodes = {config.demo_episodes} needs a make_demos function")
+        demos = demo_buffer(config.demo_episodes)
     ckpt = out_dir / CHECKPOINT
     if resume:
         if not ckpt.exists():
@@ -165,6 +204,33 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
         s = saved["loop"]
+        if saved.get("demos") is not None:  # the run's demonstrations, as generated at its start
+            demos = demo_buffer(saved["demos"]["size"])
+            demos.load(saved["demos"])
+    elif demos is not None:
+        t0 = time.perf_counter()
+        made = make_demos(config.demo_episodes, config.seed)
+        episodes = getattr(made, "episodes", made)
+        if len(episodes) != config.demo_episodes:
+            raise MimicError(f"make_demos returned {len(episodes)} demonstrations, asked for {config.demo_episodes}")
+        s["demo_info"] = made.summary() if hasattr(made, "summary") else {}
+        for ep in episodes:
+            demos.store_episode(ep["obs"], ep["ag"], ep["goal"], ep["action"], ep["reward"], ep["terminal"], ep["infos"])
+        if config.bc_pretrain_updates > 0:  # the pretraining updates need input statistics
+            agent.update_normalizers(*demos.sample(20 * config.demo_episodes, rng)[:3])
+        for i in range(config.bc_pretrain_updates):
+            index = demos.sample_index(config.ddpg.batch_size, rng)
+            agent.update(None, demos.gather(index), demo_bc=index.goal_t < 0, q_filter=False, bc_only=True)
+            if (i + 1) % config.updates_per_episode == 0:
+                agent.update_targets()
+        s["demo_s"] = time.perf_counter() - t0
+        s["demo_steps"] = int(demos.n_transitions)
+        if s["demo_steps"] >= config.steps:
+            raise MimicError(f"{config.demo_episodes} demonstrations take {s['demo_steps']} env steps, the whole "
+                             f"budget of {config.steps}; use fewer demonstrations or more steps")
+        s["train_s"] += s["demo_s"]
+        s["steps"] += s["demo_steps"]  # demonstrations are env steps too: they count in the budget
+        s["next_eval"] = (s["steps"] // config.eval_every + 1) * config.eval_every
     meta = {"train": {k: v for k, v in asdict(config).items() if k != "ddpg"}, **(meta or {})}
     bar = tqdm(total=config.steps, initial=s["steps"], disable=not progress, unit="step", smoothing=0.05)
 
@@ -182,7 +248,12 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         norm = buffer.sample(len(ep["action"]) * 2, rng, episodes=np.array([slot]))
         agent.update_normalizers(norm.obs, norm.ag, norm.goal)
         for _ in range(config.updates_per_episode):
-            s["losses"].append(agent.update(buffer.sample(config.ddpg.batch_size, rng)))
+            batch = buffer.sample(config.ddpg.batch_size, rng)
+            if demos is None:
+                s["losses"].append(agent.update(batch))
+            else:
+                index = demos.sample_index(config.demo_batch_size, rng)
+                s["losses"].append(agent.update(batch, demos.gather(index), demo_bc=index.goal_t < 0))
         agent.update_targets()
         s["steps"] += len(ep["action"])
         s["episodes"] += 1
@@ -200,7 +271,8 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         if s["steps"] >= s["next_ckpt"] or s["steps"] >= config.steps:
             s["next_ckpt"] += config.checkpoint_every or config.steps
             torch.save({"agent": agent.state_dict(), "buffer": buffer.state(), "rng": rng.bit_generator.state,
-                        "torch_rng": torch.get_rng_state(), "loop": s, "config": asdict(config)}, ckpt)
+                        "torch_rng": torch.get_rng_state(), "loop": s, "config": asdict(config),
+                        "demos": demos.state() if demos is not None else None}, ckpt)
     bar.close()
     last = s["rows"][-1] if s["rows"] else {}
     save_policy(agent, out_dir / "policy", env.action_space.low, env.action_space.high, {**meta, "eval": last})
@@ -212,8 +284,14 @@ def check_resumable(saved: dict | None, config: TrainConfig, ckpt: Path) -> None
     if saved is None:
         raise MimicError(f"{ckpt}: checkpoint carries no training config; cannot check it matches")
     now = json.loads(json.dumps(asdict(config)))
-    saved = json.loads(json.dumps(saved))
-    diff = sorted(k for k in set(now) | set(saved) if k != "steps" and now.get(k) != saved.get(k))
+    # settings added after a checkpoint was written (e.g. the demonstration options) take their defaults
+    defaults = json.loads(json.dumps(asdict(TrainConfig())))
+    saved = {**defaults, **json.loads(json.dumps(saved))}
+    saved["ddpg"] = {**defaults["ddpg"], **saved["ddpg"]}
+    # steps may grow; demo_episodes follows steps in reach_config, and a resumed run keeps the
+    # demonstrations stored in its checkpoint
+    free = ("steps", "demo_episodes")
+    diff = sorted(k for k in set(now) | set(saved) if k not in free and now.get(k) != saved.get(k))
     if diff:
         raise MimicError(f"{ckpt}: checkpoint was trained with other settings ({', '.join(diff)}: "
                          f"{[saved.get(k) for k in diff]} there, {[now.get(k) for k in diff]} now)")
@@ -232,7 +310,8 @@ def log_eval(env: gym.Env, agent: DDPGAgent, config: TrainConfig, horizon: int, 
         writer = csv.DictWriter(f, fieldnames=LOG_COLUMNS)
         writer.writeheader()
         writer.writerows(s["rows"])
-    (out_dir / "log.json").write_text(json.dumps({"config": asdict(config), "rows": s["rows"]}, indent=1))
+    demo = {"steps": s.get("demo_steps", 0), "seconds": round(s.get("demo_s", 0.0), 2), **s.get("demo_info", {})}
+    (out_dir / "log.json").write_text(json.dumps({"config": asdict(config), "demos": demo, "rows": s["rows"]}, indent=1))
     return row
 
 
@@ -248,6 +327,17 @@ REACH_Q_CLIP = (-5000.0, 0.0)  # −100 / (1 − 0.98)
 # last step (58 % of held-out targets reached at some step), because inside 1 cm r1 is 0 and the
 # critic barely tells staying from leaving.
 REACH_SUCCESS_M = 0.01
+# DDPG + HER + demonstrations (Nair et al. 2018): 200 rule-planner demos (per-joint paths, ~2.3 k of
+# the 40 k steps), 64 demo samples per update, BC weight 1 without the Q-filter. Measured (seed 2,
+# 40 k steps, 300 held-out targets, best training evaluation): 99.7 % reached, every rule held at
+# the first reached waypoint in 6.4 % of successes (no demos: 94.3 % / 2.5 %). Straight-line demos
+# (path="line") gave 94.3 % / 4.2 %. The Q-filter is off: the learner's reward barely values the
+# rules (r4 at β1′ = 0.05 rad costs −0.013 per step against r1's −0.4 at 1.5 cm), so the critic
+# rates the faster rule-breaking action higher and the filter would switch the rules' only
+# teacher off (with it, BC weight 50, 500 demos: 0 % reached at 10 k steps).
+REACH_DEMOS = 200
+REACH_STEPS_PER_DEMO = 200  # shorter runs get fewer demos (one per 200 steps: ~6 % of the budget)
+REACH_BC_WEIGHT = 1.0
 
 
 def reach_config(steps: int = 40_000, seed: int = 0, **overrides) -> TrainConfig:
@@ -262,7 +352,9 @@ def reach_config(steps: int = 40_000, seed: int = 0, **overrides) -> TrainConfig
     """
     ddpg = {k: overrides.pop(k) for k in list(overrides) if k in DDPGConfig.__dataclass_fields__}
     base = TrainConfig(steps=steps, seed=seed, reward_clip=REACH_REWARD_CLIP, success_terminal_m=REACH_SUCCESS_M,
-                       ddpg=DDPGConfig(hidden=(256, 256), q_clip=REACH_Q_CLIP, z4=REACH_Z4))
+                       demo_episodes=min(REACH_DEMOS, steps // REACH_STEPS_PER_DEMO), demo_batch_size=64,
+                       ddpg=DDPGConfig(hidden=(256, 256), q_clip=REACH_Q_CLIP, z4=REACH_Z4,
+                                       bc_weight=REACH_BC_WEIGHT, q_filter=False))
     return replace(base, ddpg=replace(base.ddpg, **ddpg), **overrides)
 
 
@@ -278,7 +370,14 @@ def train_reach(steps: int = 40_000, seed: int = 0, out_dir: Path | str = "runs/
     config = reach_config(steps, seed, **overrides)
     command = f"mimic train reach --steps {steps} --seed {seed} --out {out_dir}"
     return train(make_reach_env, config, out_dir, resume=resume, progress=progress,
-                 meta={"env": "jaco2_reach", "command": command})
+                 meta={"env": "jaco2_reach", "command": command}, make_demos=make_reach_demos)
+
+
+def make_reach_demos(n: int, seed: int):
+    """n rule-respecting demonstrations on the reach env (services.policy_inference.demos)."""
+    from services.policy_inference.demos import generate_demos
+
+    return generate_demos(n, seed)
 
 
 EXPORT_FILES = ("actor.pt", "policy.json")
@@ -303,7 +402,8 @@ def export_policy(result: TrainResult, export_dir: Path | str, command: str, wal
         shutil.copy2(result.out_dir / which / name, export_dir / name)
     for name in LOG_FILES:
         shutil.copy2(result.out_dir / name, export_dir / name)
-    config = json.loads((result.out_dir / "log.json").read_text())["config"]
+    logged = json.loads((result.out_dir / "log.json").read_text())
+    config = logged["config"]
     last = result.rows[-1]
     chosen = json.loads((result.out_dir / which / "policy.json").read_text())["eval"]
     meta = {
@@ -319,6 +419,7 @@ def export_policy(result: TrainResult, export_dir: Path | str, command: str, wal
         "train_s": result.train_s,
         "wall_s": round(wall_s, 1) if np.isfinite(wall_s) else None,
         "final_eval": last,
+        "demos": logged.get("demos"),
         "curve": [{k: r[k] for k in ("step", "train_s", "success", "final_dist_median_m")} for r in result.rows],
         "config": config,
         "host": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
@@ -336,6 +437,8 @@ def run_reach(args: argparse.Namespace) -> int:
 
     overrides = {k: v for k, v in (("eval_every", args.eval_every), ("eval_episodes", args.eval_episodes),
                                    ("checkpoint_every", args.checkpoint_every)) if v is not None}
+    # demonstration options (shared/cli/train.py): None keeps reach_config's default
+    overrides.update({k: getattr(args, k) for k in DEMO_OPTIONS if getattr(args, k, None) is not None})
     load_before, t0 = os.getloadavg(), time.perf_counter()
     try:
         result = train_reach(args.steps, args.seed, args.out, resume=args.resume, progress=not args.no_progress,
@@ -354,6 +457,9 @@ def run_reach(args: argparse.Namespace) -> int:
         where = export_policy(result, args.export, command, time.perf_counter() - t0, load_before, which)
         print(f"exported the {'best' if args.export_best else 'final'} policy, logs and metadata.json to {where}")
     return 0
+
+
+DEMO_OPTIONS = ("demo_episodes", "bc_weight", "q_filter", "demo_batch_size", "bc_pretrain_updates")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,14 @@ def add_reach_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default 100)")
     p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default 10000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    # DDPG + HER + demonstrations (Nair et al. 2018); unset: reach_config's defaults
+    p.add_argument("--demo-episodes", type=int, default=None,
+                   help="rule-planner demonstrations generated before training; their steps count in --steps (default 1 per 200 steps, at most 200)")
+    p.add_argument("--bc-weight", type=float, default=None, help="behaviour-cloning loss weight on demo samples (default 1)")
+    p.add_argument("--q-filter", type=lambda v: v.lower() in ("1", "true", "yes", "on"), default=None,
+                   metavar="{on,off}", help="BC only where Q(s, a_demo) > Q(s, pi(s)) (default off)")
+    p.add_argument("--demo-batch-size", type=int, default=None, help="demo samples added to each minibatch (default 64)")
+    p.add_argument("--bc-pretrain-updates", type=int, default=None, help="BC-only updates on the demos before training (default 0)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
