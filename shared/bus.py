@@ -107,9 +107,9 @@ class _Delivery:
     """Runs a consumer callback on its own thread; latest-value (one slot) or FIFO.
 
     The latest-value slot is a value guarded by a lock plus a second lock used as a binary semaphore
-    ("an item is waiting"): one futex wake per hand-off, about 10 µs less at the median than
-    ``queue.Queue``'s condition variable (scripts/bench_bus.py), and a newer sample simply overwrites
-    an unconsumed one.
+    ("an item is waiting"): one futex wake per hand-off (median ~23 µs against ~35 µs for
+    ``queue.Queue``'s condition variable in a two-thread test on this machine), and a newer sample
+    simply overwrites an unconsumed one.
     """
 
     def __init__(self, key: str, callback: Callable[[Message], None], latest: bool):
