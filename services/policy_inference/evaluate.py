@@ -55,7 +55,9 @@ class EvalSettings:
     rule_feasible: bool = True  # also summarise the rule-feasible subsets (~20 ms per target)
 
 
-_FEASIBLE: dict[tuple, bool] = {}  # goal → a human-like pose exists (the planner is deterministic)
+# (goal, env settings) → a human-like pose exists; the planner is deterministic, and evaluate_reach
+# judges several planners on the same targets in one process
+_FEASIBLE: dict[tuple, bool] = {}
 
 
 def rule_feasible(goals: np.ndarray, settings: RolloutSettings) -> np.ndarray:
@@ -65,7 +67,7 @@ def rule_feasible(goals: np.ndarray, settings: RolloutSettings) -> np.ndarray:
     planner = None
     out = []
     for g in np.asarray(goals, float).reshape(-1, 3):
-        key = (tuple(np.round(g, 12)), settings.env.start_pose, settings.env.max_delta_rad, settings.env.max_steps)
+        key = (tuple(g.tolist()), settings.env)  # every env setting the planner reads (ReachSettings is frozen)
         if key not in _FEASIBLE:
             planner = planner or RulePlanner(settings.env)
             _FEASIBLE[key] = planner.solve(g) is not None

@@ -151,7 +151,9 @@ def evaluate(env: gym.Env, agent: DDPGAgent, n: int, seed: int, horizon: int,
     return float(np.mean(success)), np.array(dist), float(np.mean(ended))
 
 
-DemoMaker = Callable[[int, int], list[dict]]
+#: (n, seed) -> n demonstration episodes (``rollout``'s dict format): a list, or an object with
+#: ``episodes`` and ``summary()`` for the log (demos.DemoSet)
+DemoMaker = Callable[[int, int], object]
 
 
 def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | str,
