@@ -74,11 +74,12 @@ def free_leg_wave(t: float) -> dict[str, float]:
     return {"RHipPitch": st["RHipPitch"] - 0.3 * (1 - math.cos(w)), "RKneePitch": st["RKneePitch"] + 0.3 * (1 - math.cos(w))}
 
 
-def record_sequence() -> tuple[list[Problem], list[float], list[str]]:
-    """Run the scripted session; returns each period's Problem, step() time [s] and phase."""
+def record_sequence() -> tuple[list[Problem], list[float], list[str], int]:
+    """Run the scripted session; returns each period's Problem, step() time [s] and phase, and the
+    number of periods whose soft (CoM-polygon) rows had to give."""
     ctrl = BalanceController(BalanceSettings())
     dt = ctrl.settings.dt_s
-    problems, step_s, phases = [], [], []
+    problems, step_s, phases, relaxed = [], [], [], 0
     script = [  # (duration [s], mode, walk command at the first period, target function)
         (3.0, "double", None, targets_at),
         (6.0, "left", None, lambda t: {**targets_at(t), **free_leg_wave(t)}),
@@ -96,8 +97,9 @@ def record_sequence() -> tuple[list[Problem], list[float], list[str]]:
                 raise SolverError(f"the scripted session failed at t = {t:.2f} s: {out.diagnostics.error}")
             problems.append(ctrl.last_problem)
             phases.append(out.diagnostics.phase)
+            relaxed += "soft rows relaxed" in out.diagnostics.qp_status
             t += dt
-    return problems, step_s, phases
+    return problems, step_s, phases, relaxed
 
 
 class Run(NamedTuple):
@@ -134,10 +136,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="solve the sequence this many times per back end")
     args = parser.parse_args()
     note = pin_to_one_core()
-    problems, step_s, phases = record_sequence()
+    problems, step_s, phases, relaxed = record_sequence()
     sizes = {p.A.shape[0]: 0 for p in problems}
     print(f"balance QP benchmark ({note}); {len(problems)} periods of 10 ms; {problems[0].P.shape[0]} variables, "
-          f"equality rows {sorted(sizes)}, inequality rows {problems[0].G.shape[0]}")
+          f"equality rows {sorted(sizes)}, inequality rows {problems[0].G.shape[0]} hard + "
+          f"{0 if problems[0].soft is None else problems[0].soft.G.shape[0]} soft (CoM polygon), "
+          f"soft rows relaxed in {relaxed} periods")
     counts = {p: phases.count(p) for p in dict.fromkeys(phases)}
     print("phases:", ", ".join(f"{k} {v}" for k, v in counts.items()))
     reference = None

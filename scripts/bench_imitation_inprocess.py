@@ -1,7 +1,7 @@
 """In-process imitation benchmark: clip -> Kinect noise -> MotionMapper -> BalanceController -> MuJoCo, QP vs bypass.
 
     MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation_inprocess.py [--clips walk kick punch dance_a]
-        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--json out.json]
+        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--tilt on|off|both] [--json out.json]
 
 The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
 simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
@@ -73,7 +73,8 @@ def _within_limits(walk: WalkCommand, limits) -> WalkCommand:
 
 
 def map_stream(seq, passes: int):
-    """Map `passes` replays of a sequence frame by frame; per emission: time [s], positions, targets, mode, change, walk."""
+    """Map `passes` replays of a sequence frame by frame; per emission: time [s], positions, targets, mode, change,
+    walk, torso tilt (roll, pitch) [rad] or None."""
     mapper = MotionMapper(joint_limits())
     span = float(seq.times[-1] - seq.times[0]) + float(np.median(np.diff(seq.times)))
     rows = []
@@ -87,7 +88,7 @@ def map_stream(seq, passes: int):
             change = None if out.change is None else (MODE_NAMES[out.change.previous], MODE_NAMES[out.mode])
             step = out.walk  # the service's rule: a walk command only when the mapper walks
             walk = WalkCommand(step.dx_m, step.dy_m, step.omega_rad) if step is not None else None
-            rows.append((t, seq.positions[k], out.angles, MODE_NAMES[out.mode], change, walk))
+            rows.append((t, seq.positions[k], out.angles, MODE_NAMES[out.mode], change, walk, out.torso_tilt))
     return rows
 
 
@@ -100,8 +101,10 @@ def false_switches(noisy_rows, clean_rows, window: int = 3) -> int:
     return bad
 
 
-def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tail_s: float) -> dict:
-    """Run the loop over the mapped emissions; returns per-frame similarity and per-period diagnostics."""
+def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tail_s: float, tilt: bool = True) -> dict:
+    """Run the loop over the mapped emissions; returns per-frame similarity and per-period diagnostics.
+    tilt: send the person's torso tilt to the controller (JointTargets.torso_tilt); False: as a sender
+    of JointTargets version 1 (no torso task)."""
     sim = Simulator("nao")
     ctrl = BalanceController(settings)
     skel = NaoSkeleton.default()
@@ -109,7 +112,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     n_periods = int(round((settle_s + rows[-1][0] + tail_s) / PERIOD_S))
     frame_t = np.array([settle_s + r[0] for r in rows])
     nxt = 0  # next emission to deliver
-    targets, mode, walk = None, "double", None
+    targets, mode, walk, lean = None, "double", None, None
     frames: list[dict] = []
     solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
     fell_at = None
@@ -122,7 +125,8 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
             if pending_eval is not None:
                 frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl))
             while nxt < len(rows) and t + 1e-9 >= frame_t[nxt]:
-                _, _, targets, mode, _, w = rows[nxt]
+                _, _, targets, mode, _, w, lean = rows[nxt]
+                lean = lean if tilt else None
                 if w is not None:
                     walk = _within_limits(w, limits)
                 pending_eval = nxt
@@ -134,7 +138,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
                 sim.command(names, [targets[j] for j in names])
         else:
             measured = MeasuredState(dict(zip(snap.names, snap.positions)), snap.base_position, snap.base_quaternion)
-            out = ctrl.step(targets, mode, walk, measured)
+            out = ctrl.step(targets, mode, walk, measured, torso_tilt=lean)
             walk = None
             sim.command(out.names, out.positions, out.velocities)
             d = out.diagnostics
@@ -162,7 +166,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
 def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> dict:
     """Similarity of the robot's answer (measured joints and torso orientation), of the mapped targets
     (upright) and, with the QP, of the stable pose Theta_S in the QP model's torso orientation."""
-    _, human, targets, mode, _, _ = row
+    _, human, targets, mode, _, _, _ = row
     angles = dict(zip(snap.names, snap.positions.tolist()))
     robot = to_camera(skel.pose(angles, base_wxyz=snap.base_quaternion))
     mapped = to_camera(skel.pose(targets))
@@ -282,6 +286,9 @@ def main() -> int:
     parser.add_argument("--settle-s", type=float, default=1.0)
     parser.add_argument("--tail-s", type=float, default=1.0)
     parser.add_argument("--no-bypass", action="store_true", help="skip the bypass baseline")
+    parser.add_argument("--tilt", choices=("on", "off", "both"), default="on",
+                        help="send the person's torso tilt to the balancer (off: no torso task; both: run 'qp' "
+                             "with it and 'qp-0' without it, on the same mapped stream)")
     parser.add_argument("--json", default=None, help="write the summaries here")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="override BalanceSettings fields (floats), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
@@ -295,7 +302,10 @@ def main() -> int:
         rows, clean = map_stream(noisy, args.passes), map_stream(seq, args.passes)
         switches = sum(r[4] is not None for r in rows)
         false = false_switches(rows, clean)
-        runs = {"qp": summarise(run_clip(rows, False, settings, args.settle_s, args.tail_s))}
+        runs = {}
+        if args.tilt == "both":
+            runs["qp-0"] = summarise(run_clip(rows, False, settings, args.settle_s, args.tail_s, tilt=False))
+        runs["qp"] = summarise(run_clip(rows, False, settings, args.settle_s, args.tail_s, tilt=args.tilt != "off"))
         if not args.no_bypass:
             runs["bypass"] = summarise(run_clip(rows, True, settings, args.settle_s, args.tail_s))
         print_table(clip, switches, false, runs)

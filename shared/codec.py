@@ -99,8 +99,10 @@ def validate(obj: dict[str, Any], model: type[M]) -> M:
     name, version = header.get("schema_name"), header.get("version")
     if name != model.SCHEMA:
         raise DecodeError(f"wrong schema {name!r}; this input takes {model.SCHEMA!r}")
-    if version != model.VERSION:
-        raise DecodeError(f"{model.SCHEMA} version {version!r} is not supported; this input takes version {model.VERSION}")
+    lowest = getattr(model, "MIN_VERSION", model.VERSION)  # a schema that grew optional fields still reads older versions
+    if not (isinstance(version, int) and lowest <= version <= model.VERSION):
+        takes = f"version {model.VERSION}" if lowest == model.VERSION else f"versions {lowest} to {model.VERSION}"
+        raise DecodeError(f"{model.SCHEMA} version {version!r} is not supported; this input takes {takes}")
     try:
         return model.model_validate(obj)
     except ValidationError as exc:

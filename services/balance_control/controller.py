@@ -43,9 +43,27 @@ class BalanceSettings:
     support) their target rates and weights ramp up over this time [s]: a leg that snapped back to
     its target at full rate rocks the support foot onto an edge in physics;
     walk_arm_speed: cap [rad/s] on the arms' target rates while walking (the ZMP gait models a
-    point mass: arms swung at full speed while walking toppled the NAO in the dance_a clip);
+    point mass: arms swung at full speed while walking toppled the NAO in the dance_a clip; 3.0
+    raised WBF by 0.01-0.03 on kick, punch and dance_a with the torso tilt on, but without it fell
+    on dance_a at noise seeds 0, 1 and 2, scripts/bench_imitation_inprocess.py);
     walk_settle_s: a queued walk starts once the robot has stood in double support this long [s]
     (a walk started in the period the free foot touched down toppled the NAO in the punch clip).
+    polygon_slack_linear / polygon_slack_quadratic: the CoM-polygon rows are soft: each may give by
+    a slack s >= 0 [m/s] at a cost linear * s + 1/2 quadratic * s^2. Why soft: as hard rows, a CoM
+    already outside the shrunk polygon near a corner of feet turned in the world (after a walk
+    with a turn) needs a CoM speed beyond max_com_speed along an axis, so the QP was infeasible
+    (OSQP primal-infeasible in 2 of 19 demo runs); soft, the QP is feasible whenever the feet,
+    clearance and limit rows are, and moves the CoM back in as fast as they allow. The linear
+    weight is above the rows' multipliers, so the slack stays 0 where the hard formulation is
+    feasible (an exact penalty: DAQP on the soft QP of every 5th period of scripts/bench_balance_qp.py's
+    sequence, 73 of 490 with a polygon row active, left every slack at 0).
+    torso_tilt_weight: weight of the task that turns the torso to the person's tilt (roll and pitch
+    relative to gravity, yaw free; step's torso_tilt) outside walking, 0: off; torso_tilt_max_rad:
+    each angle is clipped to +-this [rad]; torso_tilt_rate: cap [rad/s] on the task's angular
+    velocity. A task, not a constraint: the feet, CoM and limit rows win, so the robot leans only
+    as far as its balance allows. torso_tilt_walk_max_rad: while walking the gait's torso task
+    (torso_weight) turns the torso to the feet's mean heading and this tilt, clipped to +-this [rad]
+    (0: upright, the ZMP gait's point-mass model).
     """
 
     dt_s: float = 0.01
@@ -66,6 +84,12 @@ class BalanceSettings:
     walk_arm_speed: float = 2.0
     walk_settle_s: float = 0.3
     droop_compensation: bool = True
+    polygon_slack_linear: float = 1e3
+    polygon_slack_quadratic: float = 1e4
+    torso_tilt_weight: float = 3.0
+    torso_tilt_max_rad: float = 0.6
+    torso_tilt_rate: float = 0.2
+    torso_tilt_walk_max_rad: float = 0.35
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
     gait: GaitSettings = field(default_factory=GaitSettings)
@@ -81,6 +105,11 @@ class BalanceSettings:
             raise ModelError(f"BalanceSettings: walk_settle_s must be >= 0 [s], got {self.walk_settle_s}")
         if not self.leg_blend_s > 0:
             raise ModelError(f"BalanceSettings: leg_blend_s must be > 0 [s], got {self.leg_blend_s}")
+        if not (self.torso_tilt_weight >= 0 and self.torso_tilt_rate > 0
+                and 0 <= self.torso_tilt_max_rad <= math.pi / 2 and 0 <= self.torso_tilt_walk_max_rad <= math.pi / 2):
+            raise ModelError("BalanceSettings: need torso_tilt_weight >= 0, torso_tilt_rate > 0 and the tilt limits in [0, pi/2]")
+        if not (self.polygon_slack_linear > 0 and self.polygon_slack_quadratic > 0):
+            raise ModelError("BalanceSettings: polygon_slack_linear and polygon_slack_quadratic must be > 0")
 
 
 class MeasuredState(NamedTuple):
@@ -151,6 +180,7 @@ class BalanceController:
         self.pending: WalkCommand | None = None
         self.refs: dict[str, FootPose] = {}
         self.targets = joint_vector(stand_pose())
+        self.torso_tilt: tuple[float, float] | None = None
         self.last_error: SolverError | None = None
         self.last_problem: Problem | None = None
         self.ground_z = 0.0
@@ -214,6 +244,7 @@ class BalanceController:
         measured: MeasuredState | None = None,
         contacts: tuple[bool, bool] | None = None,
         margins: bool = True,
+        torso_tilt: tuple[float, float] | None = None,
     ) -> ControlOutput:
         """One control period.
 
@@ -227,6 +258,8 @@ class BalanceController:
             margins: compute the diagnostics' CoM margins now (model and measured: about a third of a
                 period's work); False leaves them NaN, for a caller that sends the command first
                 and asks ``margins()`` afterwards (balance-control does, off the latency path).
+            torso_tilt: the person's torso (roll, pitch) relative to gravity [rad] (JointTargets.torso_tilt);
+                None keeps the last one (none before the first: no torso task).
 
         Returns:
             ControlOutput with Theta_S for ACTUATED_JOINTS. A QP failure holds the last stable pose
@@ -241,6 +274,11 @@ class BalanceController:
             else:
                 self.reset()
         self._update_targets(targets)
+        if torso_tilt is not None:
+            roll, pitch = (float(x) for x in torso_tilt)
+            if not (math.isfinite(roll) and math.isfinite(pitch)):
+                raise ModelError(f"non-finite torso tilt {torso_tilt}")
+            self.torso_tilt = (roll, pitch)
         requested = parse_mode(mode)
         if contacts is not None:
             requested = mode_from_contacts(bool(contacts[0]), bool(contacts[1]), self.machine.mode)
@@ -383,13 +421,36 @@ class BalanceController:
             tasks.append(Task(jcom[2:3], np.array([s.task_gain * (plan.com_height - com[2]) / dt]), s.com_height_weight))
         if plan.swing is not None and not plan.swing_hard:
             tasks.append(Task(qp.site_jacobian(self._site[plan.swing.side]), self._swing_velocity(plan), s.swing_weight))
+        if plan.phase != Phase.WALK and self.torso_tilt is not None and s.torso_tilt_weight > 0:
+            tasks.append(self._tilt_task())
         if plan.phase == Phase.WALK:
             yaws = [self.feet.pose(qp.data, f).yaw for f in SIDES]
             yaw = yaws[0] + 0.5 * math.atan2(math.sin(yaws[1] - yaws[0]), math.cos(yaws[1] - yaws[0]))
             rot = qp.data.xmat[qp.torso].reshape(3, 3)
-            err = rotation_error(rot, _rotz(yaw))
-            tasks.append(Task(qp.body_rotation_jacobian(qp.torso), s.task_gain * err / dt, s.torso_weight))
+            err = rotation_error(rot, _rotz(yaw) @ self._tilt_rotation(s.torso_tilt_walk_max_rad))
+            rate = s.task_gain * err / dt
+            if s.torso_tilt_walk_max_rad > 0 and self.torso_tilt is not None:  # a noisy tilt must not jerk the walking torso
+                rate = _clip_norm(rate, s.torso_tilt_rate)
+            tasks.append(Task(qp.body_rotation_jacobian(qp.torso), rate, s.torso_weight))
         return rates, tasks
+
+    def _tilt_task(self) -> Task:
+        """Torso roll and pitch toward the person's (clipped), about the world's horizontal axes only:
+        the target keeps the torso's own heading (ZYX yaw) and the task leaves the vertical rate free."""
+        s, qp = self.settings, self.qp
+        rot = qp.data.xmat[qp.torso].reshape(3, 3)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        err = rotation_error(rot, _rotz(yaw) @ self._tilt_rotation(s.torso_tilt_max_rad))
+        rate = _clip_norm(s.task_gain * err[:2] / s.dt_s, s.torso_tilt_rate)
+        return Task(qp.body_rotation_jacobian(qp.torso)[:2], rate, s.torso_tilt_weight)
+
+    def _tilt_rotation(self, limit: float) -> np.ndarray:
+        """Ry(pitch) Rx(roll) of the person's torso tilt, each angle clipped to +-limit (identity without one)."""
+        if self.torso_tilt is None or limit <= 0:
+            return np.eye(3)
+        roll, pitch = (float(np.clip(a, -limit, limit)) for a in self.torso_tilt)
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
 
     def _swing_velocity(self, plan: TickPlan) -> np.ndarray:
         """Desired free-foot twist: feed-forward plus capped feedback toward the target pose."""
@@ -416,20 +477,22 @@ class BalanceController:
         ineqs.append(Inequality(np.vstack([jxy, -jxy]), np.full(4, vmax)))
         # fixed row counts (polygon padded to POLYGON_ROWS, a clearance row always) keep the QP's
         # shape constant within a support mode, so the OSQP back end reuses its set-up solver.
-        G, h = np.zeros((POLYGON_ROWS + 1, qp.nv)), np.full(POLYGON_ROWS + 1, 1e3)
+        G, h = np.zeros((POLYGON_ROWS, qp.nv)), np.full(POLYGON_ROWS, 1e3)
         if plan.polygon is not None:
             poly = self._polygon(plan.polygon).shrunk(plan.margin_m)
             com = qp.com()
             rows = np.arange(POLYGON_ROWS) % len(poly.offsets)
             dist = poly.offsets[rows] - poly.normals[rows] @ com[:2]
-            G[:POLYGON_ROWS] = poly.normals[rows] @ jxy
-            h[:POLYGON_ROWS] = np.maximum(dist / s.polygon_time_s, -cap)
+            G[:] = poly.normals[rows] @ jxy
+            h[:] = np.maximum(dist / s.polygon_time_s, -cap)
+        ineqs.append(Inequality(G, h, (s.polygon_slack_linear, s.polygon_slack_quadratic)))
+        Gc, hc = np.zeros((1, qp.nv)), np.full(1, 1e3)
         if plan.clearance is not None:
             lowest = min(self.feet.corners(qp.data, plan.clearance)[:, 2])
             gap = lowest - (self.ground_z + s.transitions.clearance_m)
-            G[-1] = -qp.site_jacobian(self._site[plan.clearance])[2]
-            h[-1] = max(gap / s.polygon_time_s, -cap)
-        ineqs.append(Inequality(G, h))
+            Gc[0] = -qp.site_jacobian(self._site[plan.clearance])[2]
+            hc[0] = max(gap / s.polygon_time_s, -cap)
+        ineqs.append(Inequality(Gc, hc))
         return eqs, ineqs
 
     def _measured_heights(self, measured: MeasuredState | None) -> dict[str, float] | None:

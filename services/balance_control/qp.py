@@ -19,8 +19,9 @@ Formulation, solved once per control period dt (10 ms by default):
 * inequalities (eq. 36): CoM xy speed |J_com,xy v| <= max_com_speed (quasi-static motion);
   n_i . J_com,xy v <= max(d_i / polygon_time_s, -com_speed) for each edge i of the current
   mode's support polygon shrunk by its margin (d_i: the CoM ground projection's distance to
-  the shrunk edge [m]; 8 rows, a hull of two soles has at most 8 edges), and a free foot's
-  clearance above the floor in single support;
+  the shrunk edge [m]; 8 rows, a hull of two soles has at most 8 edges; soft rows, SoftRows: each
+  may give by a heavily penalised slack, so a CoM already outside cannot make the QP infeasible),
+  and a free foot's clearance above the floor in single support;
 * bounds: joint rates within velocity_scale x vendor vmax (leg / upper-body scales apart) and a damper toward the position
   limits, (qmin - q) limit_gain / dt <= theta_dot <= (qmax - q) limit_gain / dt; base rate
   bounds max_base_rate.
@@ -42,8 +43,20 @@ from shared.errors import ModelError
 from shared.robots.nao import NAO_JOINTS, joint_limits, velocity_limits
 
 
+class SoftRows(NamedTuple):
+    """Inequality rows G v <= h + s with a slack s >= 0 per row, penalised in the cost by
+    linear * sum(s) + 1/2 quadratic * ||s||^2 (an exact penalty: s = 0 whenever the rows can hold
+    together with the hard ones and the linear weight exceeds their multipliers)."""
+
+    G: np.ndarray
+    h: np.ndarray
+    linear: float
+    quadratic: float
+
+
 class Problem(NamedTuple):
-    """min 1/2 x'Px + q'x  s.t.  Gx <= h, Ax = b, lb <= x <= ub (x = qvel: base twist, then joint rates)."""
+    """min 1/2 x'Px + q'x  s.t.  Gx <= h, Ax = b, lb <= x <= ub (x = qvel: base twist, then joint rates),
+    plus optional soft rows (SoftRows: G_s x <= h_s + s, s >= 0 penalised; the back ends add s)."""
 
     P: np.ndarray
     q: np.ndarray
@@ -53,14 +66,17 @@ class Problem(NamedTuple):
     b: np.ndarray | None
     lb: np.ndarray
     ub: np.ndarray
+    soft: SoftRows | None = None
 
 
 class Solution(NamedTuple):
-    """A QP solution: the generalised velocity v [m/s, rad/s] in MuJoCo's qvel layout."""
+    """A QP solution: the generalised velocity v [m/s, rad/s] in MuJoCo's qvel layout, and the soft
+    rows' slacks (empty without soft rows; > 0: how far a soft row had to give)."""
 
     v: np.ndarray
     status: str
     solve_time_s: float
+    slack: np.ndarray = np.zeros(0)
 
 
 class Task(NamedTuple):
@@ -79,10 +95,12 @@ class Equality(NamedTuple):
 
 
 class Inequality(NamedTuple):
-    """Rows G v <= h."""
+    """Rows G v <= h; soft: (linear, quadratic) slack penalty weights to make them soft rows
+    (G v <= h + s, s >= 0, see SoftRows), None: hard."""
 
     G: np.ndarray
     h: np.ndarray
+    soft: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -245,10 +263,16 @@ class WholeBodyQp:
         eqs = [self.coupling(), *equalities]
         A = np.vstack([e.A for e in eqs])
         b = np.concatenate([e.b for e in eqs])
-        G = np.vstack([i.G for i in inequalities]) if inequalities else None
-        h = np.concatenate([i.h for i in inequalities]) if inequalities else None
+        hard = [i for i in inequalities if i.soft is None]
+        G = np.vstack([i.G for i in hard]) if hard else None
+        h = np.concatenate([i.h for i in hard]) if hard else None
+        soft = None
+        if weak := [i for i in inequalities if i.soft is not None]:
+            if len({i.soft for i in weak}) != 1:
+                raise ModelError("balance QP: soft inequalities must share one slack penalty (linear, quadratic)")
+            soft = SoftRows(np.vstack([i.G for i in weak]), np.concatenate([i.h for i in weak]), *weak[0].soft)
         lb, ub = self.bounds()
-        return Problem(P, q, G, h, A, b, lb, ub)
+        return Problem(P, q, G, h, A, b, lb, ub, soft)
 
     def solve(self, problem: Problem, solver: str | None = None, warm: bool | None = None) -> Solution:
         """Solve (OSQP on the equality-reduced problem by default), warm-started from the last solution.
@@ -260,11 +284,11 @@ class WholeBodyQp:
         warm = self.settings.warm_start if warm is None else warm
         init = self._last if (warm and self._last is not None) else None
         if solver == "osqp":
-            v, status, elapsed = timed(self._osqp.solve, problem, init)
+            x, status, elapsed = timed(self._osqp.solve, problem, init)
         else:
-            v, status, elapsed = timed(solve_qpsolvers, problem, solver, init, self.settings.eps)
-        self._last = v.copy()
-        return Solution(v, status, elapsed)
+            x, status, elapsed = timed(solve_qpsolvers, problem, solver, init, self.settings.eps)
+        self._last = x.copy()
+        return Solution(x[:self.nv].copy(), status, elapsed, x[self.nv:].copy())
 
     def integrate(self, v: np.ndarray) -> None:
         """Advance the model's configuration by v over one period (mj_integratePos) and update kinematics."""

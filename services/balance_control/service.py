@@ -210,7 +210,8 @@ class BalanceControl:
             measured = MeasuredState(dict(zip(s.names, s.positions)), np.asarray(s.base.position), np.asarray(s.base.quaternion))
         started = time.perf_counter()
         try:
-            out = controller.step(wanted, mode, walk, measured, margins=False)
+            out = controller.step(wanted, mode, walk, measured, margins=False,
+                                  torso_tilt=targets.torso_tilt if targets is not None else None)
         except MimicError as exc:
             controller.pending = None  # a walk the planner refuses must not be retried every period
             self.node.error(f"controller step failed: {type(exc).__name__}: {exc}")

@@ -7,6 +7,11 @@ make it ill-conditioned. Eliminating the equalities (v = v0 + N z, N an orthonor
 basis) leaves a well-conditioned inequality QP that OSQP solves in tens of iterations; the solver
 object is kept per problem shape and updated in place (Px, Ax, q, l, u), warm-started from the
 previous solution mapped into the new basis.
+
+Soft rows (Problem.soft: G_s v <= h_s + s, s >= 0, cost linear sum(s) + 1/2 quadratic ||s||^2)
+become ordinary variables and rows through ``augment``: the qpsolvers back ends always solve that
+QP over x = (v, s); the OSQP back end first solves with the soft rows hard (s = 0) and augments only
+when that has no solution. Both return x.
 """
 
 from __future__ import annotations
@@ -38,6 +43,31 @@ class Reduced(NamedTuple):
     C: np.ndarray
     l: np.ndarray
     u: np.ndarray
+
+
+SLACK_MAX = 10.0
+"""Upper bound on each soft row's slack (in the row's units: m/s for the CoM-polygon rows; far beyond
+any speed the QP allows, finite so that every back end takes it)."""
+
+
+def augment(problem):
+    """The problem over x = (v, s) with its soft rows made hard rows G_s v - s <= h_s, 0 <= s <= SLACK_MAX
+    and the slack penalty added to P and q; a problem without soft rows comes back unchanged."""
+    soft = getattr(problem, "soft", None)
+    if soft is None:
+        return problem
+    n, ns = len(problem.q), len(soft.h)
+    P = np.zeros((n + ns, n + ns))
+    P[:n, :n] = problem.P
+    P[n:, n:] = soft.quadratic * np.eye(ns)
+    q = np.concatenate([problem.q, np.full(ns, soft.linear)])
+    hard = [] if problem.G is None else [np.hstack([problem.G, np.zeros((len(problem.h), ns))])]
+    G = np.vstack(hard + [np.hstack([soft.G, -np.eye(ns)])])
+    h = np.concatenate(([] if problem.h is None else [problem.h]) + [soft.h])
+    A = None if problem.A is None else np.hstack([problem.A, np.zeros((len(problem.b), ns))])
+    lb = np.concatenate([problem.lb, np.zeros(ns)])
+    ub = np.concatenate([problem.ub, np.full(ns, SLACK_MAX)])
+    return type(problem)(P, q, G, h, A, problem.b, lb, ub)
 
 
 def reduce(problem, tol: float = 1e-9, rows: np.ndarray | None = None) -> Reduced:
@@ -103,7 +133,43 @@ class OsqpBackend:
         self.last_iterations = 0
 
     def solve(self, problem, init: np.ndarray | None) -> tuple[np.ndarray, str]:
-        red = reduce(problem, rows=self.bounded)
+        """x = (v, slacks) of the problem; init: a previous x (ignored if its size differs).
+
+        Soft rows are first tried as hard rows (slacks 0); only if OSQP finds no solution that way
+        is the problem solved with the slacks (augment). Why not always with the slacks: the slack
+        columns raised OSQP's iterations on the benchmark sequence (p50 15 -> 20, p99 60 -> 148)
+        although they are zero in every period there; with an exact penalty both give the same
+        solution whenever the hard rows can hold.
+
+        Raises:
+            SolverError: inconsistent equalities, or OSQP found no (finite) solution; carries the problem.
+        """
+        self.last_iterations = 0
+        soft = getattr(problem, "soft", None)
+        n = len(problem.q)
+        if init is not None and len(init) != n + (0 if soft is None else len(soft.h)):
+            init = None
+        if soft is None:
+            return self._solve(problem, problem, self.bounded, init)
+        hard = type(problem)(problem.P, problem.q, soft.G if problem.G is None else np.vstack([problem.G, soft.G]),
+                             soft.h if problem.h is None else np.concatenate([problem.h, soft.h]),
+                             problem.A, problem.b, problem.lb, problem.ub)
+        try:
+            x, status = self._solve(hard, problem, self.bounded, None if init is None else init[:n])
+            return np.concatenate([x, np.zeros(len(soft.h))]), status
+        except SolverError:
+            pass
+        full = augment(problem)
+        rows = None if self.bounded is None else np.concatenate([self.bounded, np.arange(n, len(full.q))])
+        x, status = self._solve(full, problem, rows, init)
+        return x, f"{status}; soft rows relaxed"
+
+    def _solve(self, problem, original, rows: np.ndarray | None, init: np.ndarray | None) -> tuple[np.ndarray, str]:
+        """Solve a problem without soft rows; errors carry ``original``."""
+        try:
+            red = reduce(problem, rows=rows)
+        except SolverError as exc:
+            raise SolverError(str(exc), original) from None
         nz, m = red.C.shape[1], red.C.shape[0]
         if nz == 0:
             return red.v0, "solved"
@@ -120,11 +186,11 @@ class OsqpBackend:
         if init is not None:
             solver.warm_start(x=red.N.T @ (init - red.v0))
         res = solver.solve(raise_error=False)
-        self.last_iterations = int(res.info.iter)
+        self.last_iterations += int(res.info.iter)
         status = str(res.info.status)
         if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
             raise SolverError(f"balance QP (OSQP) found no solution: status {status!r} after "
-                              f"{res.info.iter} iterations", problem)
+                              f"{res.info.iter} iterations", original)
         return red.v0 + red.N @ res.x, status
 
 
@@ -132,6 +198,9 @@ def solve_qpsolvers(problem, solver: str, init: np.ndarray | None, eps: float) -
     """The full problem through qpsolvers (solver "osqp" or "daqp"); setup on every call."""
     name = "osqp" if solver == "qpsolvers-osqp" else solver
     sparse = name == "osqp"
+    original, problem = problem, augment(problem)
+    if init is not None and len(init) != len(problem.q):
+        init = None
     conv = sp.csc_matrix if sparse else (lambda x: x)
     qp = qpsolvers.Problem(conv(problem.P), problem.q, None if problem.G is None else conv(problem.G), problem.h,
                            conv(problem.A), problem.b, problem.lb, problem.ub)
@@ -141,7 +210,7 @@ def solve_qpsolvers(problem, solver: str, init: np.ndarray | None, eps: float) -
         sol = qpsolvers.solve_problem(qp, solver=name, initvals=init, **opts)
     if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
         why = "; ".join(str(c.message) for c in caught) or "no solution found"
-        raise SolverError(f"balance QP (qpsolvers {name}) found no solution: {why}", problem)
+        raise SolverError(f"balance QP (qpsolvers {name}) found no solution: {why}", original)
     return sol.x, "solved"
 
 

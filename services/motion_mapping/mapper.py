@@ -19,6 +19,7 @@ from services.motion_mapping import euler, ga_lvvj, head_hands
 from services.motion_mapping.circle_limits import CircleLimits
 from services.motion_mapping.locomotion import LocomotionLoop, LocomotionStep
 from services.motion_mapping.mode_switch import ModeChange, ModeSwitch, ModeSwitchSettings, SupportMode
+from services.motion_mapping.torso import POINT_INDEX as _TILT_PTS, torso_tilt
 from shared.skeleton import JOINT_INDEX, N_JOINTS, HandState, SkeletonSequence, TrackingState
 
 METHODS = ("ga_lvvj", "euler")
@@ -80,6 +81,8 @@ class FrameTargets(NamedTuple):
         mode: support mode after this frame.
         change: the mode change made at this frame, with its reason, or None.
         locomotion: the locomotion step when a locomotion loop started at this frame, else None.
+        torso_tilt: the person's lower-torso (roll, pitch) relative to gravity [rad] (torso.torso_tilt;
+            the last one while its points are not tracked; None before any).
     """
 
     angles: dict[str, float]
@@ -89,6 +92,7 @@ class FrameTargets(NamedTuple):
     mode: SupportMode
     change: ModeChange | None
     locomotion: LocomotionStep | None
+    torso_tilt: tuple[float, float] | None = None
 
     @property
     def walk(self) -> LocomotionStep | None:
@@ -104,7 +108,8 @@ class SequenceTargets(NamedTuple):
     Attributes:
         joints: ``TARGET_JOINTS``; angles: (T, J) targets [rad]; held: (T, len(CHAIN_NAMES)) bool;
         neglected: (T, J) bool; legs_enabled: (T,) bool; modes: T SupportModes;
-        changes: (frame, ModeChange) pairs; steps: (frame, LocomotionStep) pairs.
+        changes: (frame, ModeChange) pairs; steps: (frame, LocomotionStep) pairs;
+        torso_tilt: (T, 2) lower-torso (roll, pitch) [rad], NaN before the first tracked one.
     """
 
     joints: tuple[str, ...]
@@ -115,6 +120,7 @@ class SequenceTargets(NamedTuple):
     modes: list
     changes: list
     steps: list
+    torso_tilt: np.ndarray | None = None
 
 
 def initial_posture(limits: dict[str, tuple[float, float]]) -> np.ndarray:
@@ -149,6 +155,7 @@ class MotionMapper:
             self._circle.reset()
         self._modes = ModeSwitch(self.settings.mode)
         self._loco = LocomotionLoop(self.settings.mode.locomotion)
+        self._tilt: tuple[float, float] | None = None
 
     # -- raw angles, before holding -------------------------------------------------------------
     def _raw(self, positions: np.ndarray, face: np.ndarray | None) -> np.ndarray:
@@ -218,8 +225,11 @@ class MotionMapper:
         if not legs_ok:
             row[_LEG_COLS] = self._last[_LEG_COLS]
         self._last = row
+        if point_ok[_TILT_PTS].all():
+            self._tilt = torso_tilt(positions, self.settings.up) or self._tilt
         angles = dict(zip(TARGET_JOINTS, row.tolist()))
-        return FrameTargets(angles, tuple(held), neglected, "" if legs_ok else legs_why, mode, change, step)
+        return FrameTargets(angles, tuple(held), neglected, "" if legs_ok else legs_why, mode, change, step,
+                            self._tilt)
 
     def step(
         self,
@@ -255,6 +265,7 @@ class MotionMapper:
         neglected = np.zeros((n, len(TARGET_JOINTS)), dtype=bool)
         legs = np.zeros(n, dtype=bool)
         modes, changes, steps = [], [], []
+        tilt = np.full((n, 2), np.nan)
         for t in range(n):
             contacts = None if seq.contacts is None else (bool(seq.contacts[t, 0]), bool(seq.contacts[t, 1]))
             r = self._advance(raw[t], ok[t], seq.positions[t], float(seq.times[t]),
@@ -264,8 +275,10 @@ class MotionMapper:
             neglected[t] = [j in r.neglected for j in TARGET_JOINTS]
             legs[t] = not r.legs_filtered
             modes.append(r.mode)
+            if r.torso_tilt is not None:
+                tilt[t] = r.torso_tilt
             if r.change is not None:
                 changes.append((t, r.change))
             if r.locomotion is not None:
                 steps.append((t, r.locomotion))
-        return SequenceTargets(TARGET_JOINTS, angles, held, neglected, legs, modes, changes, steps)
+        return SequenceTargets(TARGET_JOINTS, angles, held, neglected, legs, modes, changes, steps, tilt)

@@ -81,7 +81,7 @@ class MotionMapping:
             self.node.error(f"mapper produced non-finite targets at frame {frame.frame_index}; frame dropped")
             return
         self.targets.send(origin_stamp_s=origin, frame_index=frame.frame_index, names=names, positions=tuple(positions.tolist()),
-                          held_chains=tuple(held), mapper=self.settings.method.replace("_", "-"))
+                          held_chains=tuple(held), mapper=self.settings.method.replace("_", "-"), torso_tilt=out.torso_tilt)
         mode = MODE_NAMES[out.mode]
         now = time.monotonic()
         if out.change is not None or now - self._mode_sent >= self.settings.mode_period_s:

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import importlib
+import math
 from functools import cache
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -32,22 +33,34 @@ def _check_names(robot: str, names: tuple[str, ...]) -> None:
 
 
 class JointTargets(Message):
-    """What the mapper wants the NAO to do: joint angles, before balance control."""
+    """What the mapper wants the NAO to do: joint angles and the torso's tilt, before balance control.
+
+    Version 2 added ``torso_tilt`` (optional: a body without it validates and means no torso target),
+    so version 1 messages (older senders, recorded runs) still decode (MIN_VERSION).
+    """
 
     SCHEMA = "mimic.JointTargets"
-    VERSION = 1
+    VERSION = 2
+    MIN_VERSION: ClassVar[int] = 1
 
     frame_index: int = Field(ge=0, description="capture frame the targets were mapped from")
     names: tuple[str, ...] = Field(description="NAO joint names (NAOqi)")
     positions: FloatArray = Field(description="target angle per name [rad]")
     held_chains: tuple[str, ...] = Field(default=(), description="chains held at their last value and why")
     mapper: str = Field(default="ga-lvvj", description="the mapping method")
+    torso_tilt: tuple[float, float] | None = Field(
+        default=None,
+        description="the person's lower-torso (roll, pitch) relative to gravity [rad], NAO torso frame "
+                    "(x forward, y left, z up; R = Rz(yaw) Ry(pitch) Rx(roll), yaw free; pitch > 0 leans "
+                    "forward, roll > 0 to the right); None: no torso target")
 
     @model_validator(mode="after")
     def _consistent(self) -> "JointTargets":
         _check_names("nao", self.names)
         if len(self.positions) != len(self.names):
             raise ValueError(f"{len(self.names)} names but {len(self.positions)} positions")
+        if self.torso_tilt is not None and not all(math.isfinite(x) and abs(x) <= math.pi for x in self.torso_tilt):
+            raise ValueError(f"torso_tilt must be finite angles within [-pi, pi] rad, got {self.torso_tilt}")
         return self
 
     def as_dict(self) -> dict[str, float]:

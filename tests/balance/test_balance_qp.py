@@ -64,7 +64,9 @@ def test_every_back_end_satisfies_feet_polygon_and_limit_constraints_on_a_pushin
     assert np.abs(problem.A @ v - problem.b).max() < 1e-6
     slack = problem.G @ v - problem.h
     assert slack.max() < 1e-4
-    assert slack[4:12].max() > -1e-3, "a CoM polygon row should be active (the target pushes past the edge)"
+    polygon = problem.soft.G @ v - problem.soft.h  # the soft CoM-polygon rows hold without giving
+    assert polygon.max() < 1e-4
+    assert polygon.max() > -1e-3, "a CoM polygon row should be active (the target pushes past the edge)"
     joints = qp.dof
     assert (v[joints] - problem.ub[joints]).max() < 1e-4 and (problem.lb[joints] - v[joints]).max() < 1e-4
     exact = WholeBodyQp(ctrl.model, QpSettings(solver="daqp")).solve(problem).v
@@ -103,13 +105,15 @@ def test_an_infeasible_problem_raises_solver_error_carrying_the_problem(solver: 
 
 
 def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() -> None:
-    """A double-support margin wider than half the support polygon leaves no room for the CoM: every
-    standing period is infeasible and held; a walk (its ZMP gait has no CoM polygon rows) recovers."""
-    settings = BalanceSettings(transitions=TransitionSettings(margin_double_m=0.12))
-    ctrl = BalanceController(settings)
-    ctrl.reset()
+    """A fixed foot's reference 5 cm above where the foot is asks it to move at 2.5 m/s within one
+    period, beyond the leg joints' speed bounds: the feet rows and the bounds cannot both hold, every
+    period is infeasible and held; with the reference back in place the QP solves again."""
+    ctrl = BalanceController()
+    ctrl.step({}, "double")
     act = [NAO_JOINTS.index(n) for n in ACTUATED_JOINTS]
     prev = ctrl.stable_pose[act]
+    good = ctrl.refs["left"]
+    ctrl.refs["left"] = good._replace(position=good.position + np.array([0.0, 0.0, 0.05]))
     for _ in range(20):
         out = ctrl.step({"LShoulderPitch": 0.5}, "double")
         assert out.diagnostics.held and out.diagnostics.qp_status == "failed"
@@ -117,9 +121,55 @@ def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() 
         assert np.all(out.velocities == 0)
     assert isinstance(ctrl.last_error, SolverError) and isinstance(ctrl.last_error.problem, Problem)
     assert "infeasible" in out.diagnostics.error
-    out = ctrl.step({"LShoulderPitch": 0.5}, "double", WalkCommand(0.04, 0.0, 0.0))
-    assert not out.diagnostics.held and out.diagnostics.phase == "walk"
+    ctrl.refs["left"] = good
+    out = ctrl.step({"LShoulderPitch": 0.5}, "double")
+    assert not out.diagnostics.held
     assert not np.array_equal(out.stable, prev)
+
+
+def _hardened(problem: Problem) -> Problem:
+    """The same problem with its soft rows as hard rows (the formulation before the slacks)."""
+    return Problem(problem.P, problem.q, np.vstack([problem.G, problem.soft.G]),
+                   np.concatenate([problem.h, problem.soft.h]), problem.A, problem.b, problem.lb, problem.ub)
+
+
+def test_a_com_outside_the_shrunk_polygon_is_moved_back_in_where_hard_polygon_rows_are_infeasible() -> None:
+    """Feet turned out (HipYawPitch -0.25: 10 degrees each) and the CoM leaned out past all three
+    front edges of the shrunk hull (a controller with a grown polygon put it there). Moving back in
+    through three edges 10 degrees apart at com_speed needs a forward CoM speed beyond max_com_speed,
+    so the hard rows are infeasible on every back end; with soft rows the controller solves every
+    period and the CoM moves inward (at the speed cap) while the targets keep leaning forward."""
+    st = stand_pose()
+    start = {**st, "LHipYawPitch": -0.25, "RHipYawPitch": -0.25}
+    lean = {**start, "LAnklePitch": st["LAnklePitch"] - 1.0, "RAnklePitch": st["RAnklePitch"] - 1.0}
+    pusher = BalanceController(BalanceSettings(transitions=TransitionSettings(margin_double_m=-0.1)))
+    pusher.reset(start)
+    for _ in range(600):
+        assert not pusher.step(lean, "double").diagnostics.held
+    ctrl = BalanceController()
+    d = pusher.qp.data
+    ctrl.reset(dict(zip(NAO_JOINTS, pusher.qp.joints)), d.qpos[:3].copy(), d.qpos[3:7].copy())
+    margin = TransitionSettings().margin_double_m
+
+    def inside() -> float:
+        return ctrl.feet.polygon(ctrl.qp.data, ("left", "right")).shrunk(margin).distance_inside(ctrl.qp.com())
+
+    before = inside()
+    sh = ctrl.feet.polygon(ctrl.qp.data, ("left", "right")).shrunk(margin)
+    outside = sh.normals @ ctrl.qp.com()[:2] - sh.offsets
+    assert before < -0.02 and (outside > 0).sum() >= 3, "the CoM should start outside three edges"
+    out = ctrl.step(lean, "double")
+    assert not out.diagnostics.held and "soft rows relaxed" in out.diagnostics.qp_status
+    for solver in SOLVERS:
+        with pytest.raises(SolverError, match="no solution"):
+            WholeBodyQp(ctrl.model, QpSettings(solver=solver)).solve(_hardened(ctrl.last_problem))
+    for _ in range(99):
+        out = ctrl.step(lean, "double")
+        assert not out.diagnostics.held
+    after = inside()
+    assert after > before + 0.02, f"the CoM should move inward (from {before:.4f} m, now {after:.4f} m)"
+    speed = ctrl.settings.max_com_speed
+    assert after - before < 100 * ctrl.settings.dt_s * speed * np.sqrt(2) + 1e-3, "no faster than the speed cap"
 
 
 def test_shrunk_polygon_distance_is_signed_and_moves_each_edge_in_by_the_margin() -> None:
@@ -136,6 +186,18 @@ def test_inequality_rows_of_the_controller_bound_the_com_speed_toward_the_edge()
     poly = ctrl.feet.polygon(ctrl.qp.data, ("left", "right")).shrunk(TransitionSettings().margin_double_m)
     com = ctrl.qp.com()
     dist = poly.offsets - poly.normals @ com[:2]
-    rows = problem.G[4:4 + len(dist)]  # after the 4 CoM-speed rows
+    rows = problem.soft.G[:len(dist)]  # the soft rows (hard: 4 CoM-speed rows and the clearance row)
     np.testing.assert_allclose(rows, poly.normals @ ctrl.qp.com_jacobian()[:2], atol=1e-12)
-    np.testing.assert_allclose(problem.h[4:4 + len(dist)], dist / ctrl.settings.polygon_time_s, atol=1e-12)
+    np.testing.assert_allclose(problem.soft.h[:len(dist)], dist / ctrl.settings.polygon_time_s, atol=1e-12)
+    assert problem.G.shape[0] == 5 and problem.soft.G.shape[0] == 8
+
+
+def test_soft_rows_leave_a_feasible_problem_unchanged() -> None:
+    """Where the hard rows can hold, the soft formulation gives the same solution with zero slack."""
+    st = stand_pose()
+    ctrl, problem = controller_problem({**st, "LAnklePitch": st["LAnklePitch"] - 0.6,
+                                        "RAnklePitch": st["RAnklePitch"] - 0.6}, periods=320)
+    sol = WholeBodyQp(ctrl.model, QpSettings(solver="daqp")).solve(problem)
+    hard = WholeBodyQp(ctrl.model, QpSettings(solver="daqp")).solve(_hardened(problem))
+    assert sol.slack.shape == (8,) and sol.slack.max() < 1e-6
+    np.testing.assert_allclose(sol.v, hard.v, atol=1e-5)

@@ -284,3 +284,29 @@ def test_a_walk_beyond_the_planners_limits_is_scaled_down_and_walked_not_retried
     assert service.walks_clipped == 1 and node.errors == [], node.errors
     assert service.controller.gait is not None, "the scaled command is walked"
     assert len(node.pub.sent) == 6
+
+
+def _torso_forward_lean(service: BalanceControl) -> float:
+    """sin of the model torso's forward pitch: its z axis' component along the world x (the robot faces +x)."""
+    qp = service.controller.qp
+    return float(qp.data.xmat[qp.torso].reshape(3, 3)[0, 2])
+
+
+def test_the_persons_torso_tilt_in_the_targets_leans_the_robots_torso():
+    """JointTargets.torso_tilt reaches the controller through the service; without it the torso stays as it was."""
+    leans = {}
+    for tilt in (None, (0.0, 0.2)):
+        node = _FakeNode()
+        service = BalanceControl(node, Settings(state_wait_s=0))
+        service.on_state(_state())
+        service.tick()
+        start = _torso_forward_lean(service)
+        for i in range(100):  # 1 s of fresh targets (the stand pose) at the control rate
+            service.on_targets(JointTargets.build(frame_index=i, names=NAO_JOINTS, positions=tuple(STAND[n] for n in NAO_JOINTS),
+                                                  torso_tilt=tilt))
+            service.tick()
+        assert node.errors == [], node.errors
+        leans[tilt] = _torso_forward_lean(service) - start
+    assert service.controller.torso_tilt == (0.0, 0.2)
+    assert abs(leans[None]) < 0.01, leans
+    assert leans[(0.0, 0.2)] > 0.04, leans  # forward (0.076 measured: the stand-pose joint targets hold it back)

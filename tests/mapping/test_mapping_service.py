@@ -35,6 +35,8 @@ def test_a_robot_shaped_person_maps_back_onto_the_robots_arm_angles(session, sta
     angles = got[-1].as_dict()
     for joint, value in POSE.items():
         assert math.isclose(angles[joint], value, abs_tol=1e-6), (joint, angles[joint], value)
+    assert got[-1].header.version == JointTargets.VERSION
+    assert got[-1].torso_tilt is not None and max(map(abs, got[-1].torso_tilt)) < 1e-6, "an upright NAO-shaped person"
     mode = codec.decode(modes.wait_for(1)[0][1], SupportMode)
     assert mode.mode == "double"
 
