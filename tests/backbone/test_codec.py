@@ -90,3 +90,20 @@ def test_peek_str_reads_a_string_field_of_a_payload_that_does_not_validate():
     assert codec.peek_str(msgpack.packb({"goal_id": ""}), "goal_id") is None
     assert codec.peek_str(msgpack.packb(["goal_id", "g7"]), "goal_id") is None
     assert codec.peek_str(b"\xc1garbage", "goal_id") is None
+
+
+def test_a_schema_that_grew_an_optional_field_still_reads_its_older_version_and_nothing_else():
+    """JointTargets v2 added torso_tilt (optional): a v1 payload without it decodes (torso_tilt None);
+    versions 0 and 3 are refused."""
+    from shared.messages import JointTargets
+
+    obj = SAMPLES["mimic.JointTargets"].model_dump(mode="python")
+    assert obj["header"]["version"] == JointTargets.VERSION == 2
+    v1 = {**obj, "header": {**obj["header"], "version": 1}}
+    v1.pop("torso_tilt", None)
+    decoded = codec.decode(codec.msgpack.packb(codec._pack_floats(v1)), JointTargets)
+    assert decoded.torso_tilt is None and decoded.header.version == 1
+    for version in (0, 3):
+        bad = {**v1, "header": {**v1["header"], "version": version}}
+        with pytest.raises(DecodeError, match=f"version {version} is not supported; this input takes versions 1 to 2"):
+            codec.decode(codec.msgpack.packb(codec._pack_floats(bad)), JointTargets)
