@@ -20,7 +20,12 @@ in the attribution lines: posed with an upright torso, as this bench did before)
 W walking. Mode switches: the mapper's changes on the noised stream; "false" ones have no change
 (same previous -> new) within +-3 frames on the clean stream. "robot" counts the controller's
 single-support entries; "robot walking": share of the judged frames the gait generator was walking,
-"not walking": WBF/LLF over the other frames (the robot imitating). CoM margin: the physical CoM's distance inside the physical support
+"not walking": WBF/LLF over the other frames (the robot imitating). Per clip
+the walk commands the mapper sent (|dx, dy|, |ω|) and the robot's walks: steps planned and
+walked, how many were stopped early (BalanceSettings.walk_stop), the gait's planned and final
+length [s], the share of frames the robot walks while the mapper is not in walking mode, and per
+end of a mapper walking run the frames the robot went on walking (json: gaits, robot_walk_not_W_frac,
+walk_lag_frames). CoM margin: the physical CoM's distance inside the physical support
 polygon [m] (negative: outside) and the QP model's, outside walking (a ZMP gait moves the CoM
 outside the stance foot on purpose). Attribution lines: the QP run's frames grouped by the mapper's
 phase and the robot's activity (imitating: balancer phase double/single; transition: shift, lift,
@@ -116,6 +121,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     frames: list[dict] = []
     solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
     fell_at = None
+    gaits: list[dict] = []  # each walk the robot started: planned steps, steps kept, stopped early, length [s]
     pending_eval = None  # index of the frame whose answer is the state before the next emission
     t0 = time.perf_counter()
     for k in range(n_periods):
@@ -138,8 +144,12 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
                 sim.command(names, [targets[j] for j in names])
         else:
             measured = MeasuredState(dict(zip(snap.names, snap.positions)), snap.base_position, snap.base_quaternion)
+            gait_before = ctrl.gait
             out = ctrl.step(targets, mode, walk, measured, torso_tilt=lean)
             walk = None
+            g = ctrl.gait
+            if g is not None and g is not gait_before:
+                gaits.append({"planned_steps": len(g.steps), "planned_s": g.length * PERIOD_S, "gait": g})
             sim.command(out.names, out.positions, out.velocities)
             d = out.diagnostics
             solve_ms.append(1e3 * d.solve_time_s)
@@ -158,7 +168,10 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     if pending_eval is not None and fell_at is None:
         frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl))
     singles = sum(1 for a, b in zip(robot_modes, robot_modes[1:]) if b in ("left", "right") and a != b)
-    return {"frames": frames, "fell_at_s": fell_at, "n_frames": len(rows), "solve_ms": solve_ms,
+    for w in gaits:
+        g = w.pop("gait")
+        w.update(steps=len(g.steps), stopped=g.stopped_at is not None, length_s=g.length * PERIOD_S)
+    return {"gaits": gaits, "frames": frames, "fell_at_s": fell_at, "n_frames": len(rows), "solve_ms": solve_ms,
             "qp_margin": qp_margin, "phys_margin": phys_margin, "robot_singles": singles,
             "wall_s": time.perf_counter() - t0}
 
@@ -210,6 +223,20 @@ def summarise(res: dict) -> dict:
             out["phases"][ph] = _means(fr)
     walking = [f for f in res["frames"] if f.get("robot_phase") == "walk"]
     out["robot_walk_frac"] = len(walking) / len(res["frames"]) if res["frames"] else None
+    out["robot_walk_not_W_frac"] = (sum(f["phase"] != "W" for f in walking) / len(res["frames"])) if res["frames"] else None
+    # after each run of the mapper's walking mode: frames until the robot stops walking
+    lags, fr = [], res["frames"]
+    for i in range(1, len(fr)):
+        if fr[i - 1]["phase"] == "W" and fr[i]["phase"] != "W" and "robot_phase" in fr[i]:
+            j = i
+            while j < len(fr) and fr[j]["robot_phase"] == "walk" and fr[j]["phase"] != "W":
+                j += 1
+            lags.append(j - i)
+    out["walk_lag_frames"] = lags
+    gaits = res.get("gaits", [])
+    out["gaits"] = {"n": len(gaits), "planned_steps": [w["planned_steps"] for w in gaits],
+                    "steps": [w["steps"] for w in gaits], "stopped": sum(w["stopped"] for w in gaits),
+                    "planned_s": [round(w["planned_s"], 1) for w in gaits], "length_s": [round(w["length_s"], 1) for w in gaits]}
     for name, sel in (("standing", lambda f: f.get("robot_phase") not in (None, "walk")), ("walking", lambda f: f.get("robot_phase") == "walk")):
         fr = [f for f in res["frames"] if sel(f)]
         if fr:
@@ -273,7 +300,11 @@ def _settings(solver: str, items: list[str]) -> BalanceSettings:
     settings = BalanceSettings(qp=QpSettings(solver=solver))
     for item in items:
         key, value = item.split("=", 1)
-        settings = _replace(settings, key.split("."), float(value))
+        try:
+            parsed: float | str = float(value)
+        except ValueError:
+            parsed = value  # a string setting (walk_stop=off)
+        settings = _replace(settings, key.split("."), parsed)
     return BalanceSettings(**{f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)})
 
 
@@ -291,7 +322,7 @@ def main() -> int:
                              "with it and 'qp-0' without it, on the same mapped stream)")
     parser.add_argument("--json", default=None, help="write the summaries here")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                        help="override BalanceSettings fields (floats), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
+                        help="override BalanceSettings fields (floats, or strings: walk_stop=off), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
     args = parser.parse_args()
     settings = _settings(args.solver, args.set)
     noise = NoiseSettings(jitter_m=0.006, leap_rate=0.005)
@@ -309,6 +340,17 @@ def main() -> int:
         if not args.no_bypass:
             runs["bypass"] = summarise(run_clip(rows, True, settings, args.settle_s, args.tail_s))
         print_table(clip, switches, false, runs)
+        cmds = [r[5] for r in rows if r[5] is not None]
+        print(f"  walk commands {len(cmds)}: |dx, dy| " + ", ".join(f"{math.hypot(c.dx_m, c.dy_m):.2f}" for c in cmds)
+              + " m, |ω| " + ", ".join(f"{abs(c.dtheta_rad):.2f}" for c in cmds) + " rad")
+        for label, s_ in runs.items():
+            g = s_.get("gaits", {})
+            if g.get("n"):
+                lag = s_["walk_lag_frames"]
+                print(f"  {label} gaits {g['n']} (stopped early {g['stopped']}): steps planned {g['planned_steps']} "
+                      f"walked {g['steps']}, planned {g['planned_s']} s, length {g['length_s']} s; robot walking while "
+                      f"the mapper is not: {100 * s_['robot_walk_not_W_frac']:.0f} % of frames; frames walking after the "
+                      f"mapper left walking: {lag}")
         print_attribution(clip, runs["qp"])
         report[clip] = {"switches": switches, "false_switches": false, **runs}
     if args.json:

@@ -24,6 +24,9 @@ POLYGON_ROWS = 8
 """CoM-polygon inequality rows per period (a hull of two soles has at most 8 edges)."""
 
 LEG_JOINTS = tuple(n for n in NAO_JOINTS if any(k in n for k in ("Hip", "Knee", "Ankle")))
+WALK_STOPS = ("off", "single", "mode")
+"""BalanceSettings.walk_stop values: when a walk under way is stopped early (Gait.stop)."""
+
 ARM_JOINTS = tuple(n for n in NAO_JOINTS if any(k in n for k in ("Shoulder", "Elbow", "Wrist")))
 
 
@@ -48,6 +51,21 @@ class BalanceSettings:
     on dance_a at noise seeds 0, 1 and 2, scripts/bench_imitation_inprocess.py);
     walk_settle_s: a queued walk starts once the robot has stood in double support this long [s]
     (a walk started in the period the free foot touched down toppled the NAO in the punch clip).
+    walk_stop: when a walk under way ends early (Gait.stop: the step in the air lands, the other
+    foot is set beside it, the CoM returns between the feet; a queued walk is dropped) after the
+    mode messages said "walking": "single": at a one-leg mode message (the person stands on one
+    leg: a kick, a punch's lunge); "mode": at any mode message that is not walking (also the
+    loop start at which the person has stopped travelling); "off": every walk runs to its end
+    (the behaviour before). Why: the gait covers ~6 cm/s (4 cm increments at 0.7 s a step), the
+    person in the DeepMimic clips up to 1.3 m and 2.7 rad in one 1 s locomotion loop, so one
+    command became a 15-37 s walk and the robot walked through the person's kicks and punches
+    (66-80 % of the judged frames). Measured (scripts/bench_imitation_inprocess.py --tilt on
+    --no-bypass --set walk_stop=..., noise seeds 0, 1, 2, 0 falls in all): "single" raised the
+    all-frame WBF of every clip at every seed over "off" (walk +.007-.009, kick +.008, punch
+    +.002-.004, dance_a +.012-.014) and cut the robot's walking share (walk 67 -> 27 %, kick
+    66 -> 52 %, punch 78 -> 69 %, dance_a 80 -> 66 %); "mode" cut it further (walk, kick 1 %) and
+    gave kick +.015-.020 but cost walk .008-.011 (the robot then steps through the walking
+    person's FSR single-support phases instead of walking).
     polygon_slack_linear / polygon_slack_quadratic: the CoM-polygon rows are soft: each may give by
     a slack s >= 0 [m/s] at a cost linear * s + 1/2 quadratic * s^2. Why soft: as hard rows, a CoM
     already outside the shrunk polygon near a corner of feet turned in the world (after a walk
@@ -83,6 +101,7 @@ class BalanceSettings:
     leg_blend_s: float = 2.0
     walk_arm_speed: float = 2.0
     walk_settle_s: float = 0.3
+    walk_stop: str = "single"
     droop_compensation: bool = True
     polygon_slack_linear: float = 1e3
     polygon_slack_quadratic: float = 1e4
@@ -101,6 +120,8 @@ class BalanceSettings:
             raise ModelError("BalanceSettings: target_gain, foot_gain and task_gain must lie in (0, 1]")
         if not self.walk_arm_speed > 0:
             raise ModelError(f"BalanceSettings: walk_arm_speed must be > 0 [rad/s], got {self.walk_arm_speed}")
+        if self.walk_stop not in WALK_STOPS:
+            raise ModelError(f"BalanceSettings: walk_stop must be one of {WALK_STOPS}, got {self.walk_stop!r}")
         if not self.walk_settle_s >= 0:
             raise ModelError(f"BalanceSettings: walk_settle_s must be >= 0 [s], got {self.walk_settle_s}")
         if not self.leg_blend_s > 0:
@@ -178,6 +199,7 @@ class BalanceController:
         self.gait: Gait | None = None
         self._k = 0
         self.pending: WalkCommand | None = None
+        self._told_walking = False  # the mode messages said walking since the last stop (walk_stop)
         self.refs: dict[str, FootPose] = {}
         self.targets = joint_vector(stand_pose())
         self.torso_tilt: tuple[float, float] | None = None
@@ -212,6 +234,7 @@ class BalanceController:
         self.targets = vec.copy()
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
         self.gait, self.pending, self.initialized = None, None, True
+        self._told_walking = False
         self._leg_blend = 1.0
         self._double_s = self.settings.walk_settle_s  # standing since the reset: a walk may start at once
 
@@ -280,6 +303,7 @@ class BalanceController:
                 raise ModelError(f"non-finite torso tilt {torso_tilt}")
             self.torso_tilt = (roll, pitch)
         requested = parse_mode(mode)
+        self._stop_walk(requested)
         if contacts is not None:
             requested = mode_from_contacts(bool(contacts[0]), bool(contacts[1]), self.machine.mode)
         if requested == Mode.WALKING:
@@ -373,6 +397,21 @@ class BalanceController:
         tau = (bias - J.T @ wrench)[qp.dof]
         tau[self._lhyp] += tau[self._rhyp]  # one motor drives both (the equality transmits the rest)
         return tau[self._act] / self._kp
+
+    def _stop_walk(self, requested: Mode) -> None:
+        """BalanceSettings.walk_stop: end the walk under way early once the mode messages, having
+        said walking, say otherwise (an edge, so a caller that walks while sending "double"
+        throughout, as the walk tests do, walks to the end)."""
+        if requested == Mode.WALKING:
+            self._told_walking = True
+            return
+        rule = self.settings.walk_stop
+        if not self._told_walking or rule == "off" or (rule == "single" and requested == Mode.DOUBLE):
+            return
+        self._told_walking = False
+        if self.gait is not None:
+            self.gait.stop(self._k)
+        self.pending = None
 
     def _start_walk(self, command: WalkCommand) -> None:
         d = self.qp.data

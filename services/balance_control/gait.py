@@ -8,8 +8,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from services.balance_control.footsteps import Footstep, FootstepSettings, WalkCommand, plan_footsteps
-from services.balance_control.preview import PreviewSettings, preview_com
+from services.balance_control.footsteps import Footstep, FootstepSettings, WalkCommand, plan_footsteps, wrap
+from services.balance_control.preview import GRAVITY, PreviewSettings, preview_com
 from services.balance_control.support import SIDES, other
 from services.balance_control.transitions import Phase, SwingTarget, TickPlan
 
@@ -58,7 +58,7 @@ class GaitSample(NamedTuple):
 
 
 class Gait:
-    """A whole walk, planned at its start and read one period at a time.
+    """A whole walk, planned at its start and read one period at a time; ``stop`` ends it early.
 
     Args:
         left, right: the feet's current placements (sole sites) [m, rad].
@@ -76,36 +76,61 @@ class Gait:
         self.settings, self.dt, self.ground_z = settings, dt_s, ground_z
         self.steps = plan_footsteps(left, right, command, settings.footsteps)
         self.com_height = float(com[2])
-        feet = {"left": left, "right": right}
+        self.stopped_at: int | None = None
+        self._start_feet = {"left": left, "right": right}
+        self._com0 = np.asarray(com[:2], dtype=float)
+        self._offset = sole_offset
+        self._n = {name: max(1, int(round(t / dt_s))) for name, t in
+                   (("start", settings.start_s), ("single", settings.single_s), ("double", settings.double_s),
+                    ("end", settings.end_s))}
+        zmp_ref, swing, starts, feet = self._layout(self.steps)
+        traj = preview_com(zmp_ref, self._com0, self._preview())
+        self._set(zmp_ref, swing, starts, feet, traj.position, traj.velocity, traj.zmp)
 
-        def center(f: Footstep) -> np.ndarray:
-            return np.array([f.x, f.y]) + _rotz(f.yaw)[:2, :2] @ sole_offset[f.side]
+    def _preview(self) -> PreviewSettings:
+        p = self.settings.preview
+        return PreviewSettings(self.dt, self.com_height - self.ground_z, p.horizon_s, p.q_error, p.r_jerk)
 
-        n_start, n_ss, n_ds, n_end = (max(1, int(round(t / dt_s))) for t in
-                                      (settings.start_s, settings.single_s, settings.double_s, settings.end_s))
+    def _center(self, f: Footstep) -> np.ndarray:
+        """The sole centre of a placement (the ZMP target while it stands alone)."""
+        return np.array([f.x, f.y]) + _rotz(f.yaw)[:2, :2] @ self._offset[f.side]
+
+    def _layout(self, steps: list[Footstep]) -> tuple[np.ndarray, list, list, dict[str, Footstep]]:
+        """ZMP reference, swing side per period, (swing start period, from, to) per step and the
+        final feet for ``steps`` from the start feet. Step j's periods depend on j only, so two
+        plans that share their first steps share their layout up to the first step they differ in."""
+        n = self._n
+        feet = dict(self._start_feet)
         zmp, swing, starts = [], [], []
-        prev = np.asarray(com[:2], dtype=float)
-        for j, step in enumerate(self.steps):
-            stance = center(feet[other(step.side)])
-            n_move = n_start if j == 0 else n_ds
+        prev = self._com0
+        for j, step in enumerate(steps):
+            stance = self._center(feet[other(step.side)])
+            n_move = n["start"] if j == 0 else n["double"]
             zmp.append(prev + (stance - prev) * (np.arange(1, n_move + 1) / n_move)[:, None])
             swing += [None] * n_move
-            zmp.append(np.repeat(stance[None], n_ss, axis=0))
+            zmp.append(np.repeat(stance[None], n["single"], axis=0))
             starts.append((len(swing), feet[step.side], step))
-            swing += [step.side] * n_ss
+            swing += [step.side] * n["single"]
             feet[step.side] = step
             prev = stance
-        final = (center(feet["left"]) + center(feet["right"])) / 2
-        zmp.append(prev + (final - prev) * (np.arange(1, n_end + 1) / n_end)[:, None])
-        swing += [None] * n_end
-        zmp_ref = np.vstack(zmp)
-        preview = PreviewSettings(dt_s, self.com_height - ground_z, settings.preview.horizon_s,
-                                  settings.preview.q_error, settings.preview.r_jerk)
-        traj = preview_com(zmp_ref, np.asarray(com[:2], dtype=float), preview)
-        self.zmp_ref, self.com_xy, self.com_vel, self.zmp = zmp_ref, traj.position, traj.velocity, traj.zmp
+        final = (self._center(feet["left"]) + self._center(feet["right"])) / 2
+        zmp.append(self._end_ramp(prev, final))
+        swing += [None] * n["end"]
+        return np.vstack(zmp), swing, starts, feet
+
+    def _end_ramp(self, prev: np.ndarray, final: np.ndarray) -> np.ndarray:
+        """The end phase's ZMP reference: linear from prev to final over end_s."""
+        n = self._n["end"]
+        return prev + (final - prev) * (np.arange(1, n + 1) / n)[:, None]
+
+    def _set(self, zmp_ref, swing, starts, feet, com_xy, com_vel, zmp) -> None:
+        settings, ground_z, dt_s = self.settings, self.ground_z, self.dt
+        self.zmp_ref, self.com_xy, self.com_vel, self.zmp = zmp_ref, com_xy, com_vel, zmp
         self.swing_side = swing
         self.final = feet
+        self._starts = starts
         k = len(swing)
+        n_ss = self._n["single"]
         self.swing_pos = np.full((k, 3), np.nan)
         self.swing_vel = np.full((k, 3), np.nan)
         self.swing_yaw = np.full(k, np.nan)
@@ -120,6 +145,56 @@ class Gait:
             seg = np.vstack([[a.x, a.y, ground_z], self.swing_pos[i0:i0 + n_ss]])
             self.swing_vel[i0:i0 + n_ss] = np.diff(seg, axis=0) / dt_s
         self.length = k
+
+    def stop(self, k: int) -> bool:
+        """Stop the walk early, from period k on (the next period to run): the step in the air (or
+        whose swing starts at k) is finished, the steps after it are dropped, and the other foot is
+        set down beside the last one landed (stance width, same yaw); then the end_s shift of the
+        CoM to between the feet. Stopped before the first swing, the CoM goes back between the
+        feet. The CoM is re-planned by preview control from its planned state at k (position,
+        velocity, acceleration, ZMP error integral), so its reference stays continuous; periods
+        before k are unchanged. Returns False (nothing changed) when the walk is already in its
+        last step or end phase, stopped, or over.
+        """
+        if self.stopped_at is not None or k >= self.length or k < 0:
+            return False
+        m = sum(1 for i0, _, _ in self._starts if i0 <= k)
+        if m == len(self.steps):
+            return False
+        if m == 0:
+            steps: list[Footstep] = []
+            feet = dict(self._start_feet)
+            final = (self._center(feet["left"]) + self._center(feet["right"])) / 2
+            n_end = self._n["end"]
+            tail = self._end_ramp(self.zmp_ref[k], final)
+            zmp_ref = np.vstack([self.zmp_ref[:k], tail])
+            swing, starts = self.swing_side[:k] + [None] * n_end, []
+        else:
+            steps = list(self.steps[:m])
+            last = steps[-1]
+            side = other(last.side)
+            sign = 1.0 if side == "left" else -1.0
+            width = self.settings.footsteps.stance_width_m
+            beside = Footstep(side, last.x - sign * width * math.sin(last.yaw), last.y + sign * width * math.cos(last.yaw),
+                              last.yaw)
+            placed = self._start_feet[side]
+            for st in steps:
+                if st.side == side:
+                    placed = st
+            if math.hypot(beside.x - placed.x, beside.y - placed.y) > 1e-6 or abs(wrap(beside.yaw - placed.yaw)) > 1e-6:
+                steps.append(beside)
+            zmp_new, swing_new, starts, feet = self._layout(steps)
+            zmp_ref, swing = np.vstack([self.zmp_ref[:k], zmp_new[k:]]), self.swing_side[:k] + swing_new[k:]
+        g = GRAVITY
+        zc = self.com_height - self.ground_z
+        acc = (self.com_xy[k] - self.zmp[k]) * g / zc  # the cart-table ZMP is com - zc / g * acc
+        err = np.sum(self.zmp[:k] - self.zmp_ref[:k], axis=0)
+        traj = preview_com(zmp_ref[k:], self.com_xy[k], self._preview(), self.com_vel[k], acc, err)
+        self.steps = steps
+        self._set(zmp_ref, swing, starts, feet, np.vstack([self.com_xy[:k], traj.position]),
+                  np.vstack([self.com_vel[:k], traj.velocity]), np.vstack([self.zmp[:k], traj.zmp]))
+        self.stopped_at = k
+        return True
 
     def sample(self, k: int) -> GaitSample:
         """The references of period k (clamped to the last period)."""

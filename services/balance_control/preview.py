@@ -75,8 +75,15 @@ class ComTrajectory(NamedTuple):
     zmp: np.ndarray
 
 
-def preview_com(zmp_ref: np.ndarray, com0: np.ndarray, settings: PreviewSettings) -> ComTrajectory:
-    """CoM trajectory whose cart-table ZMP follows zmp_ref (k, 2), starting at rest at com0 (2,).
+def preview_com(
+    zmp_ref: np.ndarray, com0: np.ndarray, settings: PreviewSettings,
+    velocity0: np.ndarray | None = None, acceleration0: np.ndarray | None = None, error0: np.ndarray | None = None,
+) -> ComTrajectory:
+    """CoM trajectory whose cart-table ZMP follows zmp_ref (k, 2), starting at com0 (2,), at rest
+    unless velocity0 / acceleration0 (2,) are given; error0 (2,) is the integral of the ZMP error
+    so far. With a trajectory's own state at period i (position, velocity, acceleration from its
+    ZMP, the summed error before i), preview_com(ref[i:], ...) continues it exactly: a gait that
+    changes its future footsteps re-plans the CoM from where it is (Gait.stop).
 
     The reference is held at its last value beyond its end for the preview window.
     """
@@ -88,7 +95,11 @@ def preview_com(zmp_ref: np.ndarray, com0: np.ndarray, settings: PreviewSettings
     padded = np.vstack([ref, np.repeat(ref[-1:], n + 1, axis=0)])
     x = np.zeros((3, 2))
     x[0] = com0
-    err = np.zeros(2)
+    if velocity0 is not None:
+        x[1] = velocity0
+    if acceleration0 is not None:
+        x[2] = acceleration0
+    err = np.zeros(2) if error0 is None else np.array(error0, dtype=float)
     pos, vel, zmp = np.empty((k, 2)), np.empty((k, 2)), np.empty((k, 2))
     for i in range(k):
         p = (g.C @ x)[0]

@@ -207,3 +207,95 @@ def test_transition_shift_follows_a_quintic_com_path_within_its_zmp_bound_and_li
     assert lift * dt < duration, f"lifted {lift * dt:.2f} s after the request, path lasts {duration:.2f} s"
     assert single.distance_inside(coms[lift]) >= tr.margin_single_m - 1e-9
     assert "single" in phases and phases.index("single") * dt < 0.8
+
+
+def test_preview_continued_from_a_trajectorys_own_state_reproduces_it() -> None:
+    """Gait.stop re-plans the CoM from its planned state; with the reference unchanged the
+    continuation must be the trajectory itself (position, velocity, acceleration, error integral)."""
+    ref = np.zeros((400, 2))
+    ref[100:200, 1], ref[200:300, 1], ref[150:350, 0] = 0.05, -0.05, 0.03
+    s = PreviewSettings(dt_s=0.01, com_height_m=0.26)
+    full = preview_com(ref, np.zeros(2), s)
+    k = 170
+    acc = (full.position[k] - full.zmp[k]) * 9.81 / s.com_height_m
+    err = np.sum(full.zmp[:k] - ref[:k], axis=0)
+    cont = preview_com(ref[k:], full.position[k], s, full.velocity[k], acc, err)
+    np.testing.assert_allclose(cont.position, full.position[k:], atol=1e-9)
+    np.testing.assert_allclose(cont.zmp, full.zmp[k:], atol=1e-9)
+    # at rest, without the state, it would differ: the state is what carries the motion on
+    assert np.abs(preview_com(ref[k:], full.position[k], s).position - full.position[k:]).max() > 1e-3
+
+
+@pytest.mark.parametrize("when", ["start", "swing", "double"])
+def test_a_stopped_walk_lands_its_step_sets_the_feet_side_by_side_and_keeps_the_zmp_in_the_sole(when: str) -> None:
+    """Gait.stop during the start shift, in a swing and between two steps: the past is unchanged,
+    the CoM reference has no jump, the step in the air (if any) lands where it was planned, the
+    walk then ends with one closing step (the feet at stance width, parallel) and far sooner than
+    planned, and the ZMP stays inside the stance sole in every single-support period."""
+    ctrl = BalanceController()
+    ctrl.reset()
+    ctrl.step(None, "double", WalkCommand(0.3, 0.05, 0.6))
+    gait, d = ctrl.gait, ctrl.qp.data
+    planned, planned_len = list(gait.steps), gait.length
+    sides = gait.swing_side
+    swings = [k for k in range(gait.length) if sides[k] is not None and (k == 0 or sides[k - 1] is None)]
+    k = {"start": swings[0] // 2, "swing": swings[1] + 10, "double": swings[2] - 5}[when]
+    kept = sum(1 for k0 in swings if k0 <= k)
+    com, zmp_ref = gait.com_xy.copy(), gait.zmp_ref.copy()
+    assert gait.stop(k) and not gait.stop(k + 1), "a walk stops once"
+    np.testing.assert_array_equal(gait.com_xy[:k], com[:k])
+    np.testing.assert_array_equal(gait.zmp_ref[:k], zmp_ref[:k])
+    step_dt = np.abs(np.diff(gait.com_xy[k - 5:k + 5], axis=0)).max()
+    assert step_dt < 0.003, f"CoM reference jumps {step_dt:.4f} m in a period at the stop"
+    assert gait.steps[:kept] == planned[:kept]
+    assert len(gait.steps) <= kept + 1 and gait.length < planned_len / 2
+    left, right = gait.final["left"], gait.final["right"]
+    assert abs(wrap(left.yaw - right.yaw)) < 1e-9
+    sep = np.array([left.x - right.x, left.y - right.y])
+    assert np.linalg.norm(sep) == pytest.approx(FootstepSettings().stance_width_m, abs=1e-9)
+    assert sep @ np.array([-math.sin(left.yaw), math.cos(left.yaw)]) > 0, "left foot on the left"
+    half = ctrl.model.geom_size[ctrl.feet.sole["left"], :2]
+    placed = {s: (ctrl.feet.pose(d, s).position[0], ctrl.feet.pose(d, s).position[1], ctrl.feet.pose(d, s).yaw)
+              for s in ("left", "right")}
+    segments = [i for i in range(gait.length) if gait.swing_side[i] is not None and (i == 0 or gait.swing_side[i - 1] is None)]
+    assert len(segments) == len(gait.steps)
+    for k0, step in zip(segments, gait.steps):
+        stance = "right" if step.side == "left" else "left"
+        x, y, yaw = placed[stance]
+        rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        centre = np.array([x, y]) + rot @ ctrl.feet.sole_offset(stance)
+        sole = polygon_from_points(np.array([centre + rot @ (half * np.array(c))
+                                             for c in ((1, 1), (1, -1), (-1, -1), (-1, 1))]))
+        i = max(k0, k)
+        while i < gait.length and gait.swing_side[i] == step.side:
+            assert sole.distance_inside(gait.zmp[i]) > 0.005, f"period {i}: ZMP outside the {stance} sole"
+            i += 1
+        placed[step.side] = (step.x, step.y, step.yaw)
+
+
+@pytest.mark.parametrize("rule, stops", [("mode", {"double": True, "right": True}), ("single", {"double": False, "right": True}),
+                                         ("off", {"double": False, "right": False})])
+def test_walk_stop_rule_ends_a_walk_when_the_mode_messages_leave_walking(rule: str, stops: dict) -> None:
+    """BalanceSettings.walk_stop: after "walking" mode messages, a "double" (rule mode) or a one-leg
+    message (rules mode, single) stops the walk and drops a queued one; a caller that never says
+    "walking" walks to the end (the edge rule)."""
+    from services.balance_control.controller import BalanceSettings
+
+    for leave, expect in stops.items():
+        ctrl = BalanceController(BalanceSettings(walk_stop=rule))
+        ctrl.reset()
+        ctrl.step(None, "walking", WalkCommand(0.3, 0.0, 0.0))
+        planned = ctrl.gait.length
+        for _ in range(30):
+            ctrl.step(None, "walking")
+        ctrl.step(None, "walking", WalkCommand(0.1, 0.0, 0.0))
+        assert ctrl.pending is not None
+        ctrl.step(None, leave)
+        assert (ctrl.gait.stopped_at is not None) is expect and (ctrl.pending is None) is expect
+        assert (ctrl.gait.length < planned) is expect
+    ctrl = BalanceController(BalanceSettings(walk_stop=rule))
+    ctrl.reset()
+    ctrl.step(None, "double", WalkCommand(0.3, 0.0, 0.0))
+    for _ in range(30):
+        ctrl.step(None, "right")
+    assert ctrl.gait.stopped_at is None

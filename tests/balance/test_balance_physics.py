@@ -204,3 +204,27 @@ def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a
     assert not any(p.snap.fallen for p in short)
     assert short[-1].out.diagnostics.phase == "double"
     assert all(p.snap.contact_left and p.snap.contact_right for p in short[-50:])
+
+
+def test_a_walk_stopped_by_a_one_leg_request_lands_side_by_side_without_falling_and_stands_on_one_leg() -> None:
+    """BalanceSettings.walk_stop "single": a 1 m walk (27 steps, ~20 s) told "walking", then "right"
+    1.5 s in (mid-walk), stops within its next two steps plus the end shift in physics, without a
+    fall, the feet parallel and side by side, and the robot then reaches single support on the
+    right foot as requested."""
+    t_stop = 1.5
+
+    def mode(t: float) -> str:
+        return "walking" if t < t_stop else "right"
+
+    def until(p: Period) -> bool:
+        return p.t > t_stop and p.out.diagnostics.phase == "single"
+
+    periods, _, ctrl = run(8.0, mode=mode, walk=WalkCommand(1.0, 0.0, 0.0), until=until)
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    walking = [p.t for p in periods if p.out.diagnostics.phase == "walk"]
+    assert walking and max(walking) - t_stop <= 0.5 + 0.2 + 0.5 + 1.0 + 0.05, f"walked until {max(walking):.2f} s"
+    assert periods[-1].out.diagnostics.phase == "single", "no single support after the stop"
+    i = next(k for k, p in enumerate(periods) if p.t > max(walking))
+    feet = periods[i].feet
+    assert abs(periods[i].yaw["left"] - periods[i].yaw["right"]) < 0.03
+    assert 0.09 <= float(np.linalg.norm((feet["left"] - feet["right"])[:2])) <= 0.115
