@@ -106,6 +106,10 @@ class DDPGConfig:
             dimensions, mean over the demo samples) against the −Q term's 1 (Nair et al. 2018);
             0: no BC. On the Jaco2 reach env 1 keeps DDPG's learning and shifts the poses towards
             the demonstrator's; 20 and more slowed learning down (models/policies/jaco2_reach).
+        bc_near_weight, bc_near_m: a BC weight that depends on the state: each demo sample's BC
+            term is weighted bc_weight + bc_near_weight·exp(−d / bc_near_m), d = its goal distance
+            [m], so the demonstrator's posture is imitated hardest where the reach is decided
+            (near the goal, where the human rules are judged). 0: the plain bc_weight.
         q_filter: apply BC only where the critic rates the demo action above the actor's (Nair's
             Q-filter). Off for the reach env: its learner reward hardly values the human rules,
             so the critic prefers faster rule-breaking actions and the filter would switch off
@@ -131,6 +135,8 @@ class DDPGConfig:
     z4: Z4Symmetry | None = None
     log_distance: bool = False
     bc_weight: float = 0.0
+    bc_near_weight: float = 0.0
+    bc_near_m: float = 0.05
     q_filter: bool = True
 
     def to_json(self) -> dict:
@@ -293,7 +299,7 @@ class DDPGAgent:
         u = self.actor(x)
         q_pi = self.critic(torch.cat([x, u], dim=1))[:, 0]
         actor_loss = torch.zeros(()) if bc_only else -q_pi.mean() + cfg.action_l2 * u.pow(2).mean()
-        if demo is not None and (cfg.bc_weight > 0 or bc_only):
+        if demo is not None and (cfg.bc_weight > 0 or cfg.bc_near_weight > 0 or bc_only):
             n_demo = len(demo.action)
             mask = torch.ones(n_demo, dtype=torch.bool) if demo_bc is None else torch.from_numpy(np.asarray(demo_bc, bool))
             u_d, a_d, x_d = u[-n_demo:], a[-n_demo:], x[-n_demo:]
@@ -301,8 +307,14 @@ class DDPGAgent:
                 with torch.no_grad():
                     q_demo = self.critic(torch.cat([x_d, a_d], dim=1))[:, 0]
                 mask = mask & (q_demo > q_pi[-n_demo:].detach())
-            bc = ((u_d - a_d).pow(2).sum(dim=1) * mask.float()).sum() / n_demo
-            actor_loss = actor_loss + (bc if bc_only else cfg.bc_weight * bc)
+            err = (u_d - a_d).pow(2).sum(dim=1) * mask.float()
+            if bc_only or cfg.bc_near_weight == 0:
+                bc = err.sum() / n_demo
+                actor_loss = actor_loss + (bc if bc_only else cfg.bc_weight * bc)
+            else:  # state-dependent weight: strongest near the goal
+                d = np.linalg.norm(np.asarray(demo.goal, np.float64) - np.asarray(demo.ag, np.float64), axis=-1)
+                w = torch.from_numpy((cfg.bc_weight + cfg.bc_near_weight * np.exp(-d / cfg.bc_near_m)).astype(np.float32))
+                actor_loss = actor_loss + (err * w).sum() / n_demo
         self.actor_opt.zero_grad()
         actor_loss.backward()
         self.actor_opt.step()

@@ -274,6 +274,20 @@ class ReachEnv(gym.Env):
             return rules.evaluate_one(achieved.tolist(), goal, state, self.settings.reward).reward
         return rules.reward(achieved, desired_goal, _reward_states(info), self.settings.reward)
 
+    def learner_reward(self, achieved_goal, desired_goal, info, rule_scale: float = 1.0,
+                       reach_reward: float | None = None):
+        """``compute_reward`` with the rule terms scaled and, with ``reach_reward``, a set reward for
+        reaching with some rule broken (rules.scaled_rule_reward), for batches.
+
+        A training-side reward (``TrainConfig.rule_scale``, ``reach_reward``); the env's own rt
+        stays eq. 18. The defaults give ``compute_reward`` exactly.
+        """
+        achieved = np.atleast_2d(np.asarray(achieved_goal, dtype=float))
+        desired = np.atleast_2d(np.asarray(desired_goal, dtype=float))
+        states = _reward_states(info).reshape(-1, rules.REWARD_STATE_SIZE)
+        terms = rules.evaluate(achieved, desired, states, self.settings.reward)
+        return rules.scaled_rule_reward(terms, rule_scale, reach_reward, self.settings.reward)
+
     def render(self):
         if self.render_mode != "rgb_array":
             return None

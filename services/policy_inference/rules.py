@@ -198,6 +198,27 @@ def reward(achieved, desired, reward_state, params: RewardParams = RewardParams(
     return evaluate(achieved, desired, reward_state, params).reward
 
 
+def scaled_rule_reward(terms: RewardTerms, rule_scale: float = 1.0, reach_reward: float | None = None,
+                       params: RewardParams = RewardParams()) -> np.ndarray:
+    """rt with the rule terms weighted ``rule_scale`` times more: a learner-side reward, not eq. 18.
+
+    −100 on collision and 10 when reached with every rule held, as rt; ``reach_reward`` (None: as
+    rt) when reached with some rule broken; otherwise λ1·r1 + rule_scale·(λ2·r2 + λ3·r3 + λ4·r4).
+    With the seed's λ the rule terms are small against r1 (r4 at β1′ = 0.05 rad is −0.013 per step
+    against r1's −0.4 at 1.5 cm), so a learner that must trade them hardly sees them. A
+    ``reach_reward`` between 0 and 10 keeps reaching worth something when the rules cannot be
+    had, so a learner whose reach is terminal does not hold off reaching for the 10.
+    rule_scale = 1 and reach_reward None give rt back exactly.
+    """
+    lam = params.lambdas
+    shaped = lam[0] * np.asarray(terms.r1) + rule_scale * (
+        lam[1] * np.asarray(terms.r2) + lam[2] * np.asarray(terms.r3) + lam[3] * np.asarray(terms.r4))
+    if reach_reward is not None:
+        shaped = np.where(terms.reached, reach_reward, shaped)
+    out = np.where(terms.collided, params.collision_reward, np.where(terms.all_hold, params.success_reward, shaped))
+    return out.astype(np.float32).astype(np.float64)
+
+
 # --- one sample in plain floats: the env's per-step path (numpy costs ~100 µs on 3-vectors) -----
 def _angle3(u, v) -> float:
     dot = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]

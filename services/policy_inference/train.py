@@ -33,7 +33,7 @@ from shared.errors import MimicError
 
 CHECKPOINT = "checkpoint.pt"
 LOG_COLUMNS = ("step", "episode", "train_s", "success", "final_dist_median_m", "final_dist_mean_m",
-               "terminated", "train_return_mean", "critic_loss", "actor_loss")
+               "terminated", "rules_at_success", "train_return_mean", "critic_loss", "actor_loss")
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,19 @@ class TrainConfig:
             success judged at the last step.
         terminal_reward: the same with "reached" meaning the env's unclipped reward is at least
             this (the reach env's rt = 10: reached with every human rule held).
+        rule_scale: the learner's reward weights the env's rule terms (r2, r3, r4) this many times
+            more (the env's ``learner_reward``; 1: ``compute_reward`` as is). Applied before
+            ``reward_clip``; the collision and success values are kept.
+        reach_reward: the learner's reward for a transition that reaches with some rule broken
+            (the env's ``learner_reward``; None: the env's rt there, the small rule penalties).
+        bonus_scale: the positive part of the learner's (clipped) reward — the reach env's rt = 10
+            bonus when ``reward_clip`` lets it through — is multiplied by this (1: as is).
+        reward_ramp: (start, end) env steps: a reward curriculum (learn to reach first, then to
+            reach with the rules held). Before ``start`` the learner gets the plain reward (the
+            env's ``compute_reward`` clipped to ``reward_clip`` and to ≤ 0), from ``end`` on the
+            modified one (``rule_scale``, ``reach_reward``, ``bonus_scale``), in between a linear
+            blend (``learner_reward_fn``). Rewards are recomputed at every sampling, so the whole
+            buffer follows the ramp. None: the modified reward from the start.
         demo_episodes: demonstrations generated before training by ``train``'s ``make_demos``
             (Nair et al. 2018; 0: none). Their env steps count towards ``steps`` and their
             generation time towards ``train_s``, so budgets compare with a run without demos. A
@@ -92,6 +105,10 @@ class TrainConfig:
     reward_clip: tuple[float, float] | None = None
     success_terminal_m: float | None = None
     terminal_reward: float | None = None
+    rule_scale: float = 1.0
+    reach_reward: float | None = None
+    bonus_scale: float = 1.0
+    reward_ramp: tuple[int, int] | None = None
     demo_episodes: int = 0
     demo_batch_size: int = 64
     demo_n_sampled_goal: int = 1
@@ -134,11 +151,16 @@ def action_to_env(env: gym.Env, u: np.ndarray) -> np.ndarray:
 
 
 def evaluate(env: gym.Env, agent: DDPGAgent, n: int, seed: int, horizon: int,
-             stop_on_success: bool = False) -> tuple[float, np.ndarray, float]:
+             stop_on_success: bool = False, stats: dict | None = None) -> tuple[float, np.ndarray, float]:
     """Success rate (``info['is_success']`` at the last step, or at any step with ``stop_on_success``:
-    the episode is cut where it first succeeds), final goal distances, terminated share."""
+    the episode is cut where it first succeeds), final goal distances, terminated share.
+
+    ``stats`` (a dict), when given, gets ``rules_at_success``: the share of the successes whose
+    judged step has ``info["rules"]["all_hold"]`` (the reach env's every human rule held; None when
+    nothing succeeded or the env reports no rules).
+    """
     act = lambda ob: agent.act(ob["observation"], ob["achieved_goal"], ob["desired_goal"])  # noqa: E731
-    success, dist, ended = [], [], []
+    success, dist, ended, held = [], [], [], []
     for i in range(n):
         ep = rollout(env, act, seed + i, horizon)
         last = len(ep["infos"]) - 1
@@ -148,7 +170,52 @@ def evaluate(env: gym.Env, agent: DDPGAgent, n: int, seed: int, horizon: int,
         success.append(float(ep["infos"][last].get("is_success", 0.0)) if ep["infos"] else 0.0)
         dist.append(float(np.linalg.norm(ep["ag"][last + 1] - ep["goal"])))
         ended.append(float(ep["terminal"][last]))
+        if success[-1] and "rules" in ep["infos"][last]:
+            held.append(float(ep["infos"][last]["rules"]["all_hold"]))
+    if stats is not None:
+        stats["rules_at_success"] = float(np.mean(held)) if held else None
     return float(np.mean(success)), np.array(dist), float(np.mean(ended))
+
+
+def learner_reward_fn(env: gym.Env, config: TrainConfig, progress_steps: list[int]) -> Callable:
+    """The learner's ``(achieved, goal, infos) -> reward`` for HER.
+
+    Plain: the env's ``compute_reward`` clipped to ``reward_clip``. Modified: the env's
+    ``learner_reward`` (``rule_scale``, ``reach_reward``; ``compute_reward`` when both are default)
+    clipped the same way, its positive part times ``bonus_scale``. With ``reward_ramp`` = (start,
+    end) the learner gets plain + w·(modified − plain), w rising linearly from 0 at ``start`` to 1
+    at ``end`` env steps (``progress_steps[0]``, a one-item list the training loop keeps current),
+    so a run learns to reach on the plain reward first; without it, modified throughout.
+    """
+    plain_base = env.unwrapped.compute_reward
+    base = plain_base
+    if config.rule_scale != 1.0 or config.reach_reward is not None:
+        if not hasattr(env.unwrapped, "learner_reward"):
+            raise MimicError("rule_scale / reach_reward need an env with learner_reward (the reach env)")
+        base = lambda ag, g, infos: env.unwrapped.learner_reward(ag, g, infos, config.rule_scale,  # noqa: E731
+                                                                  config.reach_reward)
+    low, high = config.reward_clip if config.reward_clip is not None else (-np.inf, np.inf)
+    if config.reward_ramp is not None and not 0 <= config.reward_ramp[0] < config.reward_ramp[1]:
+        raise MimicError(f"reward_ramp needs 0 ≤ start < end env steps; got {config.reward_ramp}")
+    if base is plain_base and config.bonus_scale == 1.0 and config.reward_ramp is None:
+        if config.reward_clip is None:
+            return plain_base
+        return lambda ag, g, infos: np.clip(plain_base(ag, g, infos), low, high)  # noqa: E731
+
+    def modified(ag, g, infos) -> np.ndarray:
+        r = np.clip(np.asarray(base(ag, g, infos), np.float64), low, high)
+        return np.minimum(r, 0.0) + config.bonus_scale * np.maximum(r, 0.0)
+
+    if config.reward_ramp is None:
+        return modified
+    start, end = config.reward_ramp
+
+    def ramped(ag, g, infos) -> np.ndarray:
+        w = min(max((progress_steps[0] - start) / (end - start), 0.0), 1.0)
+        plain = np.clip(np.asarray(plain_base(ag, g, infos), np.float64), low, min(high, 0.0))
+        return plain if w == 0.0 else plain + w * (modified(ag, g, infos) - plain)
+
+    return ramped
 
 
 #: (n, seed) -> n demonstration episodes (``rollout``'s dict format): a list, or an object with
@@ -172,10 +239,8 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
     dims = spaces["observation"].shape[0], spaces["desired_goal"].shape[0], env.action_space.shape[0]
     horizon = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else config.horizon
     agent = DDPGAgent(*dims, config.ddpg, seed=config.seed)
-    reward_fn = env.unwrapped.compute_reward
-    if config.reward_clip is not None:
-        low, high = config.reward_clip
-        reward_fn = lambda ag, g, infos: np.clip(env.unwrapped.compute_reward(ag, g, infos), low, high)  # noqa: E731
+    progress_steps = [0]  # env steps so far, for the bonus ramp (the loop keeps it current)
+    reward_fn = learner_reward_fn(env, config, progress_steps)
     terminal_fn = None
     if config.terminal_reward is not None:
         bonus = config.terminal_reward
@@ -242,6 +307,7 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         return agent.act(ob["observation"], ob["achieved_goal"], ob["desired_goal"], rng)
 
     while s["steps"] < config.steps:
+        progress_steps[0] = s["steps"]
         t0 = time.perf_counter()
         ep = rollout(env, explore, int(rng.integers(2**31)), horizon)
         slot = buffer.store_episode(ep["obs"], ep["ag"], ep["goal"], ep["action"], ep["reward"],
@@ -300,12 +366,15 @@ def check_resumable(saved: dict | None, config: TrainConfig, ckpt: Path) -> None
 
 
 def log_eval(env: gym.Env, agent: DDPGAgent, config: TrainConfig, horizon: int, s: dict, out_dir: Path) -> dict:
+    stats: dict = {}
     success, dist, ended = evaluate(env, agent, config.eval_episodes, config.eval_seed, horizon,
-                                    stop_on_success=config.success_terminal_m is not None or config.terminal_reward is not None)
+                                    stop_on_success=config.success_terminal_m is not None or config.terminal_reward is not None,
+                                    stats=stats)
     losses = np.array(s["losses"][-200:]) if s["losses"] else np.full((1, 2), np.nan)
     row = {"step": s["steps"], "episode": s["episodes"], "train_s": round(s["train_s"], 2), "success": success,
            "final_dist_median_m": float(np.median(dist)), "final_dist_mean_m": float(np.mean(dist)),
-           "terminated": ended, "train_return_mean": float(np.mean(s["returns"][-50:])),
+           "terminated": ended, "rules_at_success": stats["rules_at_success"],
+           "train_return_mean": float(np.mean(s["returns"][-50:])),
            "critic_loss": float(losses[:, 0].mean()), "actor_loss": float(losses[:, 1].mean())}
     s["rows"].append(row)
     with open(out_dir / "log.csv", "w", newline="") as f:
@@ -337,12 +406,30 @@ REACH_SUCCESS_M = 0.01
 # rules (r4 at β1′ = 0.05 rad costs −0.013 per step against r1's −0.4 at 1.5 cm), so the critic
 # rates the faster rule-breaking action higher and the filter would switch the rules' only
 # teacher off (with it, BC weight 50, 500 demos: 0 % reached at 10 k steps).
+# Learner variants for the human rules (``reach_config(rule_bonus=R, learner_terminal=...)`` and the
+# TrainConfig fields rule_scale, reach_reward, reward_ramp; ``mimic train reach --rule-bonus R
+# --learner-terminal reached|all_hold --rule-scale S --reach-reward R --reward-ramp START,END``):
+# - rule_bonus R > 0: the learner is paid R for "reached with every rule held" (rewards clipped to
+#   [−100, 10] and their positive part, the seed's rt = 10, scaled to R; TD target clipped to
+#   [−5000, R]). With reaching terminal the bonus is paid once, so Q ≤ R, but Q may now be
+#   positive and the clip no longer caps over-estimation at 0.
+# - learner_terminal "reached": terminal at the first waypoint within 1 cm (the committed policy);
+#   "all_hold": terminal only where the env's rt reaches the bonus (reached with every rule held),
+#   recomputed for relabelled goals.
+# Measured (seed 2, models/policies/jaco2_reach/README.md "Learner rewards for the human rules"):
+# the bonus, or a terminal penalty for reaching with a rule broken (reach_reward), raises the rule
+# rate at the reach (21–23 % of successes at 10 k steps against the committed 6 %) but reaching
+# collapses (≤ 15 % at 10 k); ramped in after 10 k steps (reach_reward −5) the 40 k run reaches
+# 94.3 % of 300 held-out targets with 11.0 % of them holding every rule. None is the default.
+REACH_RULE_BONUS_CLIP = (-100.0, 10.0)
+LEARNER_TERMINALS = ("reached", "all_hold")
 REACH_DEMOS = 200
 REACH_STEPS_PER_DEMO = 200  # shorter runs get fewer demos (one per 200 steps: ~6 % of the budget)
 REACH_BC_WEIGHT = 1.0
 
 
-def reach_config(steps: int = 40_000, seed: int = 0, **overrides) -> TrainConfig:
+def reach_config(steps: int = 40_000, seed: int = 0, rule_bonus: float = 0.0, learner_terminal: str = "reached",
+                 **overrides) -> TrainConfig:
     """The settings measured best on the Jaco2 reach env (see models/policies/jaco2_reach/README.md).
 
     Reaching the goal is terminal for the learner (REACH_SUCCESS_M, measured there). Before it, on
@@ -351,12 +438,26 @@ def reach_config(steps: int = 40_000, seed: int = 0, **overrides) -> TrainConfig
     loss −75 while every return is < 0) and ends at 0 % / 27 cm; clipping rewards and TD targets to
     their bounds fixes that (13 % / 2.2 cm); the Z4 symmetry trains one quadrant's policy for all
     four. Variants that did no better are listed in models/policies/jaco2_reach/README.md.
+
+    ``rule_bonus`` and ``learner_terminal`` pick the learner's reward bounds and terminal (see
+    REACH_RULE_BONUS_CLIP, LEARNER_TERMINALS); they map onto ``reward_clip``, ``q_clip``,
+    ``success_terminal_m`` and ``terminal_reward``, which the checkpoint and the log record.
     """
+    if learner_terminal not in LEARNER_TERMINALS:
+        raise MimicError(f"learner_terminal must be one of {LEARNER_TERMINALS}; got {learner_terminal!r}")
     ddpg = {k: overrides.pop(k) for k in list(overrides) if k in DDPGConfig.__dataclass_fields__}
-    base = TrainConfig(steps=steps, seed=seed, reward_clip=REACH_REWARD_CLIP, success_terminal_m=REACH_SUCCESS_M,
-                       demo_episodes=min(REACH_DEMOS, steps // REACH_STEPS_PER_DEMO), demo_batch_size=64,
-                       ddpg=DDPGConfig(hidden=(256, 256), q_clip=REACH_Q_CLIP, z4=REACH_Z4,
-                                       bc_weight=REACH_BC_WEIGHT, q_filter=False))
+    # the terminal test reads the env's own (unclipped) rt, which is 10 exactly when every rule holds
+    terminal = ({"success_terminal_m": REACH_SUCCESS_M, "terminal_reward": None} if learner_terminal == "reached"
+                else {"success_terminal_m": None, "terminal_reward": REACH_RULE_BONUS_CLIP[1]})
+    if rule_bonus < 0:
+        raise MimicError(f"rule_bonus is the learner's reward for reaching with every rule held, ≥ 0; got {rule_bonus}")
+    bonus = {"reward_clip": REACH_RULE_BONUS_CLIP, "bonus_scale": rule_bonus / REACH_RULE_BONUS_CLIP[1]} if rule_bonus \
+        else {"reward_clip": REACH_REWARD_CLIP}
+    q_clip = (REACH_Q_CLIP[0], float(rule_bonus)) if rule_bonus else REACH_Q_CLIP
+    base = TrainConfig(steps=steps, seed=seed, demo_episodes=min(REACH_DEMOS, steps // REACH_STEPS_PER_DEMO),
+                       demo_batch_size=64, **bonus, **terminal,
+                       ddpg=DDPGConfig(hidden=(256, 256), q_clip=q_clip, z4=REACH_Z4, bc_weight=REACH_BC_WEIGHT,
+                                       q_filter=False))
     return replace(base, ddpg=replace(base.ddpg, **ddpg), **overrides)
 
 
@@ -422,7 +523,8 @@ def export_policy(result: TrainResult, export_dir: Path | str, command: str, wal
         "wall_s": round(wall_s, 1) if np.isfinite(wall_s) else None,
         "final_eval": last,
         "demos": logged.get("demos"),
-        "curve": [{k: r[k] for k in ("step", "train_s", "success", "final_dist_median_m")} for r in result.rows],
+        "curve": [{k: r.get(k) for k in ("step", "train_s", "success", "final_dist_median_m", "rules_at_success")}
+                  for r in result.rows],
         "config": config,
         "host": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
                  "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
@@ -452,7 +554,7 @@ def run_reach(args: argparse.Namespace) -> int:
     print(f"{result.steps} steps in {result.train_s:.0f} s: success {100 * last['success']:.1f} %, "
           f"median final error {100 * last['final_dist_median_m']:.2f} cm; policy in {result.out_dir / 'policy'}")
     if args.export:
-        extra = "".join(f" --{k.replace('_', '-')} {v}" for k, v in overrides.items())
+        extra = "".join(f" --{k.replace('_', '-')} {_cli_value(v)}" for k, v in overrides.items())
         which = "best" if args.export_best else "policy"
         command = (f"mimic train reach --steps {args.steps} --seed {args.seed} --out {args.out}{extra} --export {args.export}"
                    + (" --export-best" if args.export_best else ""))
@@ -461,7 +563,17 @@ def run_reach(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_OPTIONS = ("demo_episodes", "bc_weight", "q_filter", "demo_batch_size", "bc_pretrain_updates")
+def _cli_value(v: object) -> str:
+    """An override as ``mimic train reach`` spells it (on/off, START,END)."""
+    if isinstance(v, bool):
+        return "on" if v else "off"
+    if isinstance(v, tuple):
+        return ",".join(str(x) for x in v)
+    return str(v)
+
+
+DEMO_OPTIONS = ("demo_episodes", "bc_weight", "q_filter", "demo_batch_size", "bc_pretrain_updates",
+                "rule_bonus", "learner_terminal", "rule_scale", "reach_reward", "twin_q", "reward_ramp", "bc_near_weight", "bc_near_m")
 
 
 def main(argv: list[str] | None = None) -> int:

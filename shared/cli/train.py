@@ -35,6 +35,30 @@ def add_reach_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="{on,off}", help="BC only where Q(s, a_demo) > Q(s, pi(s)) (default off)")
     p.add_argument("--demo-batch-size", type=int, default=None, help="demo samples added to each minibatch (default 64)")
     p.add_argument("--bc-pretrain-updates", type=int, default=None, help="BC-only updates on the demos before training (default 0)")
+    p.add_argument("--bc-near-weight", type=float, default=None,
+                   help="extra BC weight near the goal: bc_weight + W·exp(-d / --bc-near-m) per demo sample (default 0)")
+    p.add_argument("--bc-near-m", type=float, default=None, help="distance scale [m] of --bc-near-weight (default 0.05)")
+    # the learner's reward bounds and terminal for the human rules (services/policy_inference/train.py)
+    p.add_argument("--rule-bonus", type=float, default=None, metavar="R",
+                   help="the learner's reward for reaching with every rule held (the seed's rt = 10; default 0: the bonus clipped off)")
+    p.add_argument("--learner-terminal", choices=("reached", "all_hold"), default=None,
+                   help="learner terminal: the first waypoint within 1 cm, or reached with every rule held (default reached)")
+    p.add_argument("--rule-scale", type=float, default=None,
+                   help="the learner's reward weights the rule terms r2, r3, r4 this many times more (default 1)")
+    p.add_argument("--reach-reward", type=float, default=None, metavar="R",
+                   help="the learner's reward for reaching with some rule broken (default: the env's rt there)")
+    p.add_argument("--twin-q", type=lambda v: v.lower() in ("1", "true", "yes", "on"), default=None, metavar="{on,off}",
+                   help="TD3's clipped double Q in the critic target, against over-estimation (default off)")
+    p.add_argument("--reward-ramp", type=_step_pair, default=None, metavar="START,END",
+                   help="--rule-bonus/--rule-scale/--reach-reward blend in from env step START to END; before START the committed reward (default: from the start)")
+
+
+def _step_pair(text: str) -> tuple[int, int]:
+    try:
+        start, end = (int(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected START,END env steps (two integers); got {text!r}") from exc
+    return start, end
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
