@@ -60,18 +60,16 @@ def test_preview_controlled_com_makes_the_cart_table_zmp_follow_a_step_reference
     assert np.abs(traj.position[:, 1]).max() < 0.05 and abs(traj.position[95, 1]) > 1e-3
 
 
-def test_gait_zmp_stays_inside_the_stance_sole_in_every_single_support_period() -> None:
-    ctrl = BalanceController()
-    ctrl.reset()
-    ctrl.step(None, "double", WalkCommand(0.1, 0.0, 0.3))
-    gait, d = ctrl.gait, ctrl.qp.data
+def _stance_soles(ctrl: BalanceController, gait):
+    """(first period, step, stance side, stance sole polygon) for each single-support segment of ``gait``,
+    the stance foot where the feet were placed when the gait was planned and then by its steps."""
+    d = ctrl.qp.data
     half = ctrl.model.geom_size[ctrl.feet.sole["left"], :2]
     placed = {s: (ctrl.feet.pose(d, s).position[0], ctrl.feet.pose(d, s).position[1], ctrl.feet.pose(d, s).yaw)
               for s in ("left", "right")}
     sides = gait.swing_side
     segments = [k for k in range(gait.length) if sides[k] is not None and (k == 0 or sides[k - 1] is None)]
     assert len(segments) == len(gait.steps)
-    checked = 0
     for k0, step in zip(segments, gait.steps):
         stance = "right" if step.side == "left" else "left"
         x, y, yaw = placed[stance]
@@ -79,12 +77,23 @@ def test_gait_zmp_stays_inside_the_stance_sole_in_every_single_support_period() 
         centre = np.array([x, y]) + rot @ ctrl.feet.sole_offset(stance)
         sole = polygon_from_points(np.array([centre + rot @ (half * np.array(c))
                                              for c in ((1, 1), (1, -1), (-1, -1), (-1, 1))]))
+        yield k0, step, stance, sole
+        placed[step.side] = (step.x, step.y, step.yaw)
+
+
+def test_gait_zmp_stays_inside_the_stance_sole_in_every_single_support_period() -> None:
+    ctrl = BalanceController()
+    ctrl.reset()
+    ctrl.step(None, "double", WalkCommand(0.1, 0.0, 0.3))
+    gait = ctrl.gait
+    sides = gait.swing_side
+    checked = 0
+    for k0, step, stance, sole in _stance_soles(ctrl, gait):
         k = k0
         while k < gait.length and sides[k] == step.side:
             margin = sole.distance_inside(gait.zmp[k])
             assert margin > 0.01, f"period {k}: ZMP only {margin:.4f} m inside the {stance} sole"
             k, checked = k + 1, checked + 1
-        placed[step.side] = (step.x, step.y, step.yaw)
     assert checked == sum(s is not None for s in sides)
 
 
@@ -235,7 +244,7 @@ def test_a_stopped_walk_lands_its_step_sets_the_feet_side_by_side_and_keeps_the_
     ctrl = BalanceController()
     ctrl.reset()
     ctrl.step(None, "double", WalkCommand(0.3, 0.05, 0.6))
-    gait, d = ctrl.gait, ctrl.qp.data
+    gait = ctrl.gait
     planned, planned_len = list(gait.steps), gait.length
     sides = gait.swing_side
     swings = [k for k in range(gait.length) if sides[k] is not None and (k == 0 or sides[k - 1] is None)]
@@ -254,23 +263,11 @@ def test_a_stopped_walk_lands_its_step_sets_the_feet_side_by_side_and_keeps_the_
     sep = np.array([left.x - right.x, left.y - right.y])
     assert np.linalg.norm(sep) == pytest.approx(FootstepSettings().stance_width_m, abs=1e-9)
     assert sep @ np.array([-math.sin(left.yaw), math.cos(left.yaw)]) > 0, "left foot on the left"
-    half = ctrl.model.geom_size[ctrl.feet.sole["left"], :2]
-    placed = {s: (ctrl.feet.pose(d, s).position[0], ctrl.feet.pose(d, s).position[1], ctrl.feet.pose(d, s).yaw)
-              for s in ("left", "right")}
-    segments = [i for i in range(gait.length) if gait.swing_side[i] is not None and (i == 0 or gait.swing_side[i - 1] is None)]
-    assert len(segments) == len(gait.steps)
-    for k0, step in zip(segments, gait.steps):
-        stance = "right" if step.side == "left" else "left"
-        x, y, yaw = placed[stance]
-        rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
-        centre = np.array([x, y]) + rot @ ctrl.feet.sole_offset(stance)
-        sole = polygon_from_points(np.array([centre + rot @ (half * np.array(c))
-                                             for c in ((1, 1), (1, -1), (-1, -1), (-1, 1))]))
+    for k0, step, stance, sole in _stance_soles(ctrl, gait):
         i = max(k0, k)
         while i < gait.length and gait.swing_side[i] == step.side:
             assert sole.distance_inside(gait.zmp[i]) > 0.005, f"period {i}: ZMP outside the {stance} sole"
             i += 1
-        placed[step.side] = (step.x, step.y, step.yaw)
 
 
 @pytest.mark.parametrize("rule, stops", [("mode", {"double": True, "right": True}), ("single", {"double": False, "right": True}),
