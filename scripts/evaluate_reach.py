@@ -2,7 +2,11 @@
 
 Run: .venv/bin/python scripts/evaluate_reach.py [--policy models/policies/jaco2_reach] [--baseline dls]
          [--per-octant 200] [--heldout 1000] [--seed 20261213] [--stop-on all_hold,reached] [--no-rule-feasible]
-         --out runs/reach_eval
+         [--region policy|default] [--region-radius MIN,MAX] [--region-elevation=MIN,MAX] --out runs/reach_eval
+
+The octant and held-out targets are drawn from the working region the policy was trained on (the
+``region`` its policy.json records; policies from before that record have the default region),
+unless --region default or explicit bounds say otherwise. The baseline is judged on the same targets.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from pathlib import Path
 
 from services.policy_inference.evaluate import EVAL_SEED, EvalSettings, evaluate, figures, markdown, write
 from services.policy_inference.rollout import STOP_CHOICES, dls_policy
+from shared.cli.train import float_pair
 from shared.errors import MimicError
 
 DEFAULT_POLICY = "models/policies/jaco2_reach"
@@ -35,15 +40,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-rule-feasible", action="store_true",
                         help="skip the rule-feasible subsets (targets the rule planner finds a human-like pose for; "
                              "~20 ms per target to decide)")
+    parser.add_argument("--region", choices=["policy", "default"], default="policy",
+                        help="working region of the octant and held-out targets: the one the policy was trained on "
+                             "(default), or env.WorkingRegion's default bounds")
+    parser.add_argument("--region-radius", type=float_pair, default=None, metavar="MIN,MAX",
+                        help="override the region's distance from the shoulder [m]")
+    parser.add_argument("--region-elevation", type=float_pair, default=None, metavar="MIN,MAX",
+                        help="override the region's elevation [rad] (negative MIN: --region-elevation=-0.35,0.85)")
     args = parser.parse_args(argv)
     stops = args.stop_on.split(",")
     if not stops or any(s not in STOP_CHOICES for s in stops):
         parser.error(f"--stop-on takes {', '.join(STOP_CHOICES)}; got {args.stop_on!r}")
-    base = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed,
-                   rule_feasible=not args.no_rule_feasible)
     planners: list[tuple[str, object]] = []
     policy_dir = args.policy or (DEFAULT_POLICY if Path(DEFAULT_POLICY, "policy.json").is_file() else None)
     policy_dir = None if policy_dir == "none" else policy_dir
+    try:
+        region = eval_region(policy_dir if args.region == "policy" else None, args.region_radius, args.region_elevation)
+    except MimicError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    base = replace(EvalSettings(), per_octant=args.per_octant, heldout=args.heldout, seed=args.seed,
+                   rule_feasible=not args.no_rule_feasible)
+    base = replace(base, rollout=replace(base.rollout, env=replace(base.rollout.env, region=region)))
+    print(f"working region: {region.to_json()}")
     if policy_dir is not None:
         from services.policy_inference.policy import Policy  # torch: only when a policy is evaluated
 
@@ -77,6 +96,25 @@ def main(argv: list[str] | None = None) -> int:
     print(markdown(reports))
     print(f"wrote {md}, {js} and {sum(len(r['figures']) for r in reports)} figures in {args.out}")
     return 0
+
+
+def eval_region(policy_dir: str | None, radius: tuple[float, float] | None, elevation: tuple[float, float] | None):
+    """The WorkingRegion to draw targets from: the policy's recorded one (or the default), with
+    any explicit bound replacing its counterpart. MimicError for a malformed record or bad bounds."""
+    import json
+
+    from services.policy_inference.env import WorkingRegion
+
+    region = WorkingRegion()
+    path = Path(policy_dir, "policy.json") if policy_dir is not None else None
+    if path is not None and path.is_file():  # a missing policy is Policy.load's error to report
+        try:
+            recorded = json.loads(path.read_text()).get("region")
+        except json.JSONDecodeError as exc:
+            raise MimicError(f"{path}: not JSON ({exc})") from exc
+        if recorded is not None:
+            region = WorkingRegion.from_json(recorded)
+    return replace(region, **{k: v for k, v in (("radius_m", radius), ("elevation_rad", elevation)) if v is not None})
 
 
 if __name__ == "__main__":

@@ -65,12 +65,63 @@ class WorkingRegion:
     36 of the evaluation's 1 000 held-out targets are infeasible. The evaluation judges the rules
     on the rule-feasible subset of its targets (evaluate.rule_feasible); training samples the
     whole sector.
+
+    Other bounds: ``mimic train reach --region-radius MIN,MAX --region-elevation=MIN,MAX``; the run
+    records them (policy.json "region") and scripts/evaluate_reach.py draws its targets from them.
+    The arm's end effector reaches at most 0.911 m from SHOULDER_M (a Powell search from 8 random
+    poses, collisions ignored), so a radius bound above that holds unreachable targets; seed 0's G3
+    and G4 are 0.894 and 0.903 m out, at elevations 0.77 and 0.73 rad.
     """
 
     radius_m: tuple[float, float] = (0.45, 0.78)  # distance from the shoulder point
     elevation_rad: tuple[float, float] = (-0.35, 0.35)  # above the shoulder's horizontal plane
     azimuth_margin_rad: float = 0.087  # keep 5° away from the octant's boundary planes
     min_height_m: float = 0.10  # above the table top (z = 0)
+
+    def __post_init__(self) -> None:
+        # typed, early refusal: a bad bound would otherwise only show as a 1000-try sampling failure
+        # or, worse, as targets silently outside what the policy was told it trains on
+        r, el = tuple(self.radius_m), tuple(self.elevation_rad)
+        if len(r) != 2 or not all(math.isfinite(v) for v in r) or not 0.0 < r[0] < r[1] <= REACH_BOUND_M:
+            raise MimicError(f"working region radius must be MIN,MAX [m] with 0 < MIN < MAX ≤ {REACH_BOUND_M}; got {r}")
+        if len(el) != 2 or not all(math.isfinite(v) for v in el) or not -np.pi / 2 <= el[0] < el[1] <= np.pi / 2:
+            raise MimicError(f"working region elevation must be MIN,MAX [rad] with −π/2 ≤ MIN < MAX ≤ π/2; got {el}")
+        if not 0.0 <= self.azimuth_margin_rad < np.pi / 4:
+            raise MimicError(f"azimuth margin must be in [0, π/4) rad; got {self.azimuth_margin_rad}")
+        # the highest point of the sector must clear the table, or no target can ever be sampled
+        if SHOULDER_M[2] + r[1] * math.sin(el[1]) < self.min_height_m:
+            raise MimicError(f"working region radius {r} m, elevation {el} rad lies wholly below "
+                             f"{self.min_height_m} m above the table")
+        object.__setattr__(self, "radius_m", (float(r[0]), float(r[1])))
+        object.__setattr__(self, "elevation_rad", (float(el[0]), float(el[1])))
+
+    def to_json(self) -> dict:
+        """The bounds as a policy's metadata records them (``from_json`` reads them back)."""
+        return {"radius_m": list(self.radius_m), "elevation_rad": list(self.elevation_rad),
+                "azimuth_margin_rad": self.azimuth_margin_rad, "min_height_m": self.min_height_m}
+
+    @classmethod
+    def from_json(cls, d: dict) -> WorkingRegion:
+        try:
+            return cls(tuple(d["radius_m"]), tuple(d["elevation_rad"]), float(d["azimuth_margin_rad"]),
+                       float(d["min_height_m"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise MimicError(f"malformed working region {d!r}: {exc}") from exc
+
+    def contains(self, goal, tol: float = 1e-9) -> bool:
+        """Whether a target [m] in {B} lies inside the sector (radius, elevation, table height).
+
+        The azimuth margin is not checked: every octant's quadrant is in the region up to 5° from
+        its boundary planes, and a goal on a boundary is still a goal of one octant.
+        """
+        d = np.asarray(goal, dtype=float) - SHOULDER_M
+        r = float(np.linalg.norm(d))
+        if r == 0.0:
+            return False
+        el = math.asin(max(-1.0, min(1.0, d[2] / r)))
+        return (self.radius_m[0] - tol <= r <= self.radius_m[1] + tol
+                and self.elevation_rad[0] - tol <= el <= self.elevation_rad[1] + tol
+                and goal[2] >= self.min_height_m - tol)
 
     def sample(self, rng: np.random.Generator, octant: int) -> np.ndarray:
         """One target [m] in {B}, uniform in the sector's volume, inside octant 1..4."""

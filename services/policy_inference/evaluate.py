@@ -164,6 +164,7 @@ def evaluate(policy: object, settings: EvalSettings | None = None, name: str = "
     report = {
         "policy": name,
         "seed": settings.seed,
+        "region": settings.rollout.env.region.to_json(),
         "per_octant": {str(k): summarize(rs) for k, rs in by_octant.items()},
         "octants_all": summarize(all_octants),
         "heldout": summarize(heldout),
@@ -236,6 +237,10 @@ def markdown(reports: list[dict]) -> str:
             out.append(f"| {rep['policy']} | {n} | {_rng(t['alpha1_range_rad'])} / {_rng(t['alpha1_range_after_start_rad'])}"
                        f" | {_rng(t['alpha2_range_rad'])} / {_rng(t['alpha2_range_after_start_rad'])}"
                        f" | {_rng(s1)} | {_rng(s2)} | {b0:.3f} → {b1:.4f} | {t['beta1_non_increasing']} |")
+    regions = sorted({json.dumps(rep["region"]) for rep in reports if "region" in rep})
+    for r in map(json.loads, regions):
+        out += ["", f"Targets of the octant and held-out sets drawn from the working region: radius "
+                f"{_rng(r['radius_m'])} m from the shoulder, elevation {_rng(r['elevation_rad'])} rad, z ≥ {r['min_height_m']} m."]
     return "\n".join(out) + "\n"
 
 

@@ -19,6 +19,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
@@ -461,26 +462,66 @@ def reach_config(steps: int = 40_000, seed: int = 0, rule_bonus: float = 0.0, le
     return replace(base, ddpg=replace(base.ddpg, **ddpg), **overrides)
 
 
-def make_reach_env() -> gym.Env:
-    from services.policy_inference.env import ReachEnv  # the env module is heavier (MuJoCo)
+def make_reach_env(region=None) -> gym.Env:
+    """The reach env, its targets drawn from ``region`` (an env.WorkingRegion; None: the default)."""
+    from services.policy_inference.env import ReachEnv, ReachSettings  # the env module is heavier (MuJoCo)
 
-    return ReachEnv()
+    return ReachEnv() if region is None else ReachEnv(ReachSettings(region=region))
 
 
 def train_reach(steps: int = 40_000, seed: int = 0, out_dir: Path | str = "runs/reach", resume: bool = False,
-                progress: bool = True, **overrides) -> TrainResult:
-    """Train the Jaco2 reach policy (``mimic train reach``); files land in ``out_dir``."""
+                progress: bool = True, region=None, **overrides) -> TrainResult:
+    """Train the Jaco2 reach policy (``mimic train reach``); files land in ``out_dir``.
+
+    ``region`` (an env.WorkingRegion; None: the env's default) is where training, the training
+    evaluation and the demonstrations draw their targets; it is recorded as ``region`` in the
+    policy's policy.json (and the export's metadata.json), so scripts/evaluate_reach.py draws its
+    held-out targets from the region the policy was trained on. A resumed run must name the same.
+    """
+    from services.policy_inference.env import WorkingRegion
+
+    region = region if region is not None else WorkingRegion()
     config = reach_config(steps, seed, **overrides)
     command = f"mimic train reach --steps {steps} --seed {seed} --out {out_dir}"
-    return train(make_reach_env, config, out_dir, resume=resume, progress=progress,
-                 meta={"env": "jaco2_reach", "command": command}, make_demos=make_reach_demos)
+    if resume:
+        check_region(Path(out_dir), region)
+    default = region == WorkingRegion()
+    # the default region keeps the default path's objects exactly (ReachEnv(), generate_demos(n, seed))
+    make_env = make_reach_env if default else partial(make_reach_env, region)
+    make_demos = make_reach_demos if default else partial(make_reach_demos, region=region)
+    return train(make_env, config, out_dir, resume=resume, progress=progress,
+                 meta={"env": "jaco2_reach", "command": command, "region": region.to_json()}, make_demos=make_demos)
 
 
-def make_reach_demos(n: int, seed: int):
-    """n rule-respecting demonstrations on the reach env (services.policy_inference.demos)."""
+def check_region(out_dir: Path, region) -> None:
+    """Raise MimicError when a run folder's policy was trained on another working region.
+
+    Reads the region its policy/ or best/ policy.json recorded (runs from before the option have
+    none: the default region).
+    """
+    from services.policy_inference.env import WorkingRegion
+
+    for which in ("policy", "best"):
+        path = out_dir / which / "policy.json"
+        if path.is_file():
+            saved = json.loads(path.read_text()).get("region")
+            saved_region = WorkingRegion.from_json(saved) if saved is not None else WorkingRegion()
+            if saved_region != region:
+                raise MimicError(f"{out_dir}: the run was trained on working region {saved_region.to_json()}, "
+                                 f"not {region.to_json()}; resume with the same --region-radius/--region-elevation")
+            return
+
+
+def make_reach_demos(n: int, seed: int, region=None):
+    """n rule-respecting demonstrations on the reach env (services.policy_inference.demos), their
+    targets from ``region`` (None: the env's default)."""
     from services.policy_inference.demos import generate_demos
 
-    return generate_demos(n, seed)
+    if region is None:
+        return generate_demos(n, seed)
+    from services.policy_inference.env import ReachSettings
+
+    return generate_demos(n, seed, ReachSettings(region=region))
 
 
 EXPORT_FILES = ("actor.pt", "policy.json")
@@ -523,6 +564,7 @@ def export_policy(result: TrainResult, export_dir: Path | str, command: str, wal
         "wall_s": round(wall_s, 1) if np.isfinite(wall_s) else None,
         "final_eval": last,
         "demos": logged.get("demos"),
+        "region": json.loads((result.out_dir / which / "policy.json").read_text()).get("region"),
         "curve": [{k: r.get(k) for k in ("step", "train_s", "success", "final_dist_median_m", "rules_at_success")}
                   for r in result.rows],
         "config": config,
@@ -545,8 +587,9 @@ def run_reach(args: argparse.Namespace) -> int:
     overrides.update({k: getattr(args, k) for k in DEMO_OPTIONS if getattr(args, k, None) is not None})
     load_before, t0 = os.getloadavg(), time.perf_counter()
     try:
+        region, region_cli = reach_region(getattr(args, "region_radius", None), getattr(args, "region_elevation", None))
         result = train_reach(args.steps, args.seed, args.out, resume=args.resume, progress=not args.no_progress,
-                             **overrides)
+                             region=region, **overrides)
     except MimicError as exc:
         print(f"mimic train reach: {exc}")
         return 2
@@ -554,13 +597,29 @@ def run_reach(args: argparse.Namespace) -> int:
     print(f"{result.steps} steps in {result.train_s:.0f} s: success {100 * last['success']:.1f} %, "
           f"median final error {100 * last['final_dist_median_m']:.2f} cm; policy in {result.out_dir / 'policy'}")
     if args.export:
-        extra = "".join(f" --{k.replace('_', '-')} {_cli_value(v)}" for k, v in overrides.items())
+        extra = region_cli + "".join(f" --{k.replace('_', '-')} {_cli_value(v)}" for k, v in overrides.items())
         which = "best" if args.export_best else "policy"
         command = (f"mimic train reach --steps {args.steps} --seed {args.seed} --out {args.out}{extra} --export {args.export}"
                    + (" --export-best" if args.export_best else ""))
         where = export_policy(result, args.export, command, time.perf_counter() - t0, load_before, which)
         print(f"exported the {'best' if args.export_best else 'final'} policy, logs and metadata.json to {where}")
     return 0
+
+
+def reach_region(radius: tuple[float, float] | None, elevation: tuple[float, float] | None):
+    """The env.WorkingRegion of ``--region-radius``/``--region-elevation`` (None: the default bound)
+    and the options as the exported command spells them ("" when both are default).
+
+    Raises MimicError (from WorkingRegion) for bounds that are out of order or out of range.
+    """
+    from services.policy_inference.env import WorkingRegion
+
+    base = WorkingRegion()
+    region = WorkingRegion(radius_m=radius if radius is not None else base.radius_m,
+                           elevation_rad=elevation if elevation is not None else base.elevation_rad)
+    cli = "".join(f" --{name}={_cli_value(tuple(v))}" for name, v in
+                  (("region-radius", radius), ("region-elevation", elevation)) if v is not None)
+    return region, cli
 
 
 def _cli_value(v: object) -> str:

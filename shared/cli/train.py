@@ -49,6 +49,12 @@ def add_reach_arguments(p: argparse.ArgumentParser) -> None:
                    help="the learner's reward for reaching with some rule broken (default: the env's rt there)")
     p.add_argument("--twin-q", type=lambda v: v.lower() in ("1", "true", "yes", "on"), default=None, metavar="{on,off}",
                    help="TD3's clipped double Q in the critic target, against over-estimation (default off)")
+    # the working region targets are drawn from (services/policy_inference/env.py WorkingRegion)
+    p.add_argument("--region-radius", type=float_pair, default=None, metavar="MIN,MAX",
+                   help="targets' distance from the shoulder [m] (default 0.45,0.78); recorded in the policy, "
+                        "so scripts/evaluate_reach.py evaluates on the same region")
+    p.add_argument("--region-elevation", type=float_pair, default=None, metavar="MIN,MAX",
+                   help="targets' elevation above the shoulder's horizontal plane [rad] (default -0.35,0.35; write a negative MIN as --region-elevation=-0.35,0.85)")
     p.add_argument("--reward-ramp", type=_step_pair, default=None, metavar="START,END",
                    help="--rule-bonus/--rule-scale/--reach-reward blend in from env step START to END; before START the committed reward (default: from the start)")
 
@@ -59,6 +65,15 @@ def _step_pair(text: str) -> tuple[int, int]:
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected START,END env steps (two integers); got {text!r}") from exc
     return start, end
+
+
+def float_pair(text: str) -> tuple[float, float]:
+    """MIN,MAX of a region bound; the order and range checks are WorkingRegion's (a clear error)."""
+    try:
+        low, high = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected MIN,MAX (two numbers); got {text!r}") from exc
+    return low, high
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
