@@ -59,21 +59,21 @@ def add_reach_arguments(p: argparse.ArgumentParser) -> None:
                    help="--rule-bonus/--rule-scale/--reach-reward blend in from env step START to END; before START the committed reward (default: from the start)")
 
 
-def _step_pair(text: str) -> tuple[int, int]:
+def _pair(text: str, cast: type, what: str) -> tuple:
     try:
-        start, end = (int(v) for v in text.split(","))
+        first, second = (cast(v) for v in text.split(","))
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected START,END env steps (two integers); got {text!r}") from exc
-    return start, end
+        raise argparse.ArgumentTypeError(f"expected {what}; got {text!r}") from exc
+    return first, second
+
+
+def _step_pair(text: str) -> tuple[int, int]:
+    return _pair(text, int, "START,END env steps (two integers)")
 
 
 def float_pair(text: str) -> tuple[float, float]:
     """MIN,MAX of a region bound; the order and range checks are WorkingRegion's (a clear error)."""
-    try:
-        low, high = (float(v) for v in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected MIN,MAX (two numbers); got {text!r}") from exc
-    return low, high
+    return _pair(text, float, "MIN,MAX (two numbers)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
