@@ -1,12 +1,16 @@
 """Evaluate Jaco2 reach planners (seed 0 Tables 3–5, Figs. 17–18): markdown tables, JSON and PNGs.
 
 Run: .venv/bin/python scripts/evaluate_reach.py [--policy models/policies/jaco2_reach] [--baseline dls]
-         [--per-octant 200] [--heldout 1000] [--seed 20261213] [--stop-on all_hold,reached] [--no-rule-feasible]
+         [--per-octant 200] [--heldout 1000] [--seed 20261213] [--stop-on all_hold,reached] [--refine on,off]
+         [--no-rule-feasible]
          [--region policy|default] [--region-radius MIN,MAX] [--region-elevation=MIN,MAX] --out runs/reach_eval
 
 The octant and held-out targets are drawn from the working region the policy was trained on (the
 ``region`` its policy.json records; policies from before that record have the default region),
 unless --region default or explicit bounds say otherwise. The baseline is judged on the same targets.
+``--refine`` evaluates the policy with the rule planner's refinement (``on``, what policy-inference
+runs by default: label ``ddpg_her+refine``), without it (``off``: the policy's waypoints alone), or both;
+the rule-blind baseline is never refined.
 """
 
 from __future__ import annotations
@@ -37,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"comma-separated planner stop rules, one evaluation each ({', '.join(STOP_CHOICES)}; "
                              "all_hold: stop at the first waypoint reached with every rule held, reached: within 1 cm, "
                              "never: always T steps)")
+    parser.add_argument("--refine", default="on",
+                        help="comma-separated: on (the policy's rollouts finished by the rule planner, as policy-inference "
+                             "runs them), off (the policy alone), or on,off")
     parser.add_argument("--no-rule-feasible", action="store_true",
                         help="skip the rule-feasible subsets (targets the rule planner finds a human-like pose for; "
                              "~20 ms per target to decide)")
@@ -51,6 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     stops = args.stop_on.split(",")
     if not stops or any(s not in STOP_CHOICES for s in stops):
         parser.error(f"--stop-on takes {', '.join(STOP_CHOICES)}; got {args.stop_on!r}")
+    refines = args.refine.split(",")
+    if not refines or any(r not in ("on", "off") for r in refines):
+        parser.error(f"--refine takes on, off or both comma-separated; got {args.refine!r}")
+    if "on" in refines and "never" in stops:
+        parser.error("--refine on needs a stop rule (reached or all_hold), not --stop-on never")
     planners: list[tuple[str, object]] = []
     policy_dir = args.policy or (DEFAULT_POLICY if Path(DEFAULT_POLICY, "policy.json").is_file() else None)
     policy_dir = None if policy_dir == "none" else policy_dir
@@ -83,15 +95,18 @@ def main(argv: list[str] | None = None) -> int:
 
             policy = dls_policy(ReachEnv(base.rollout.env))
         for stop in stops:
-            settings = replace(base, rollout=replace(base.rollout, stop_on=stop))
-            label = name if len(stops) == 1 else f"{name}/stop:{stop}"
-            report, targets = evaluate(policy, settings, label)
-            report["stop_on"] = stop
-            report["source"] = policy_dir if name == "ddpg_her" else "services.policy_inference.rollout.dls_policy"
-            fig_name = name if len(stops) == 1 else f"{name}_stop_{stop}"
-            report["figures"] = [str(p) for p in figures(targets, args.out, fig_name)]
-            reports.append(report)
-            print(f"{label}: {report['rollouts']} rollouts, {report['ms_per_step']:.3f} ms per step (policy + env)")
+            for refine in refines if name == "ddpg_her" else ["off"]:
+                settings = replace(base, rollout=replace(base.rollout, stop_on=stop, refine=refine == "on"))
+                label = name + ("+refine" if refine == "on" else "") + (f"/stop:{stop}" if len(stops) > 1 else "")
+                report, targets = evaluate(policy, settings, label)
+                report["stop_on"] = stop
+                report["refine"] = refine == "on"
+                report["source"] = policy_dir if name == "ddpg_her" else "services.policy_inference.rollout.dls_policy"
+                fig_name = label.replace("/stop:", "_stop_").replace("+", "_")
+                report["figures"] = [str(p) for p in figures(targets, args.out, fig_name)]
+                reports.append(report)
+                print(f"{label}: {report['rollouts']} rollouts, {report['ms_per_step']:.3f} ms per step (policy + env"
+                      f"{' + refinement' if refine == 'on' else ''}), {report['ms_per_plan']:.1f} ms per plan")
     js, md = write(reports, args.out)
     print(markdown(reports))
     print(f"wrote {md}, {js} and {sum(len(r['figures']) for r in reports)} figures in {args.out}")

@@ -25,6 +25,10 @@ class Settings(ServiceSettings):
         "in the policy's model (the rules are reported, not required), 'all_hold' reached with every human rule held at "
         "that waypoint, 'never' always T steps. 'reached' by default: the policy gets within 1 cm on 58 % of "
         "held-out targets but stays there on only 16 % (models/policies/jaco2_reach/eval)")
+    refine: bool = Field(
+        True, description="finish a rollout that ends with a human rule broken with the rule planner "
+        "(rollout.refine: a human-like pose within the steps left, reached by per-joint steps; the waypoints' "
+        "policy_steps says where the policy's part ends); --no-refine: the policy's waypoints alone")
 
 
 CONTRACT = Contract(
@@ -37,7 +41,8 @@ CONTRACT = Contract(
         Port("jaco2/goal", latest=False, doc="reach goals; every goal is answered (waypoints or a rejection)"),
     ),
     produces=(
-        Port("jaco2/waypoints", latest=False, doc="one JointWaypoints per accepted goal: the policy's start pose, then Φ"),
+        Port("jaco2/waypoints", latest=False, doc="one JointWaypoints per accepted goal: the policy's start pose, then Φ "
+             "(the policy's steps, then any rule refinement's)"),
         Port("jaco2/goal_status", latest=False, doc="'rejected' with the reason for a goal it cannot plan"),
     ),
 )

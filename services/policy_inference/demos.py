@@ -91,6 +91,13 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _checked_goal(goal: np.ndarray) -> np.ndarray:
+    goal = np.asarray(goal, dtype=float)
+    if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+        raise MimicError(f"goal must be 3 finite coordinates [m]; got {goal!r}")
+    return goal
+
+
 class RulePlanner:
     """Finds human-like final poses q* and rolls straight joint-space demonstrations to them."""
 
@@ -119,9 +126,16 @@ class RulePlanner:
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self._sites]
 
-    def residuals(self, q: np.ndarray, goal: np.ndarray, q0: np.ndarray) -> np.ndarray:
-        """Least-squares residuals of q (all 0 ⇔ every margin met, up to the regularisation)."""
+    def residuals(self, q: np.ndarray, goal: np.ndarray, q0: np.ndarray, omega0: tuple[float, float] = (0.0, 0.0),
+                  max_travel: float | None = None) -> np.ndarray:
+        """Least-squares residuals of q (all 0 ⇔ every margin met, up to the regularisation).
+
+        The path to q starts at q0 (the episode's start, or a later waypoint with the rotations
+        Ω2, Ω3 = ``omega0`` already accumulated) and moves every joint monotonically, at most
+        ``max_travel`` [rad] each (default: what a whole episode allows at the demo speed).
+        """
         s, rp = self.settings, self.env_settings.reward
+        travel_bound = self.max_travel if max_travel is None else max_travel
         p = self.points(q)
         a1, a2 = rules.arm_angles_one(p[0], p[1], p[2], p[3])
         m = s.alpha_margin_rad
@@ -130,20 +144,23 @@ class RulePlanner:
         order = [max(0.0, elbow + s.order_margin_m - float(p[j] @ f)) for j in (3, 4, 5)]
         beta = _wrap(math.atan2(goal[1], goal[0]) - math.atan2(p[4][1], p[4][0]))
         dq = np.abs(q - q0)
-        travel = np.maximum(dq - self.max_travel, 0.0)
+        travel = np.maximum(dq - travel_bound, 0.0)
+        omega2, omega3 = omega0[0] + dq[1], omega0[1] + dq[2]
         return np.concatenate([
             100.0 * (p[6] - goal),
             10.0 * np.array([max(rp.alpha1_range[0] + m - a1, 0.0) + max(a1 - rp.alpha1_range[1] + m, 0.0),
                              max(rp.alpha2_range[0] + m - a2, 0.0) + max(a2 - rp.alpha2_range[1] + m, 0.0)]),
             100.0 * np.array(order),
-            [100.0 * beta, 10.0 * max(0.0, dq[1] - dq[2] + s.omega_margin_rad)],
+            [100.0 * beta, 10.0 * max(0.0, omega2 - omega3 + s.omega_margin_rad)],
             10.0 * travel,
             s.regularization * (q - q0),
         ])
 
-    def check(self, q: np.ndarray, goal: np.ndarray, q0: np.ndarray) -> bool:
-        """q meets every acceptance tolerance (position, rules with their thresholds, travel)."""
+    def check(self, q: np.ndarray, goal: np.ndarray, q0: np.ndarray, omega0: tuple[float, float] = (0.0, 0.0),
+              max_travel: float | None = None) -> bool:
+        """q meets every acceptance tolerance (position, rules with their thresholds, travel from q0)."""
         s, rp = self.settings, self.env_settings.reward
+        travel_bound = self.max_travel if max_travel is None else max_travel
         p = self.points(q)
         if np.linalg.norm(p[6] - goal) > s.position_tol_m:
             return False
@@ -156,7 +173,7 @@ class RulePlanner:
         if abs(_wrap(math.atan2(goal[1], goal[0]) - math.atan2(p[4][1], p[4][0]))) > s.beta_tol_rad:
             return False
         dq = np.abs(q - q0)
-        return bool(dq[1] < dq[2] and np.all(dq <= self.max_travel + 1e-9))
+        return bool(omega0[0] + dq[1] < omega0[1] + dq[2] and np.all(dq <= travel_bound + 1e-9))
 
     def _guesses(self, goal: np.ndarray, q0: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
         aimed = q0.copy()
@@ -171,18 +188,44 @@ class RulePlanner:
 
     def solve(self, goal: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray | None:
         """A human-like final pose q* [rad] for `goal` [m], or None when no start finds one."""
-        goal = np.asarray(goal, dtype=float)
-        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
-            raise MimicError(f"goal must be 3 finite coordinates [m]; got {goal!r}")
+        goal = _checked_goal(goal)
         rng = rng if rng is not None else np.random.default_rng(0)
         q0 = self.start_pose(goal)
-        lo = np.maximum(self.q_low, q0 - self.max_travel)
-        hi = np.minimum(self.q_high, q0 + self.max_travel)
-        for guess in self._guesses(goal, q0, rng):
+        return self._solve(goal, q0, self._guesses(goal, q0, rng), (0.0, 0.0), self.max_travel)
+
+    def solve_from(self, goal: np.ndarray, q_from: np.ndarray, omega: tuple[float, float], steps: int,
+                   rng: np.random.Generator | None = None) -> np.ndarray | None:
+        """A human-like pose q* that `steps` more per-joint steps can reach from the waypoint `q_from`.
+
+        For finishing a path someone else began (rollout's rule refinement): ``omega`` holds the
+        path's Ω2, Ω3 so far, the first guesses are q_from itself and q_from with joint 1 aimed at
+        the goal (the arm's azimuth sets β1′), then the episode-start typical pose, then random ones
+        around q_from (``restarts`` in all); the regularisation picks the least travel from q_from. None when no guess
+        finds one within the travel.
+        """
+        goal = _checked_goal(goal)
+        rng = rng if rng is not None else np.random.default_rng(0)
+        q_from = np.asarray(q_from, dtype=float)
+        travel = steps * self.settings.speed * self.env_settings.max_delta_rad
+        aimed = q_from.copy()
+        p = self.points(q_from)
+        aimed[0] = q_from[0] - _wrap(math.atan2(goal[1], goal[0]) - math.atan2(p[4][1], p[4][0]))  # q1 positive clockwise
+        guesses = [q_from.copy(), aimed, self._guesses(goal, self.start_pose(goal), rng)[0]]
+        while len(guesses) < self.settings.restarts:
+            guesses.append(q_from + rng.normal(0.0, 0.2, 6))
+        return self._solve(goal, q_from, guesses, (float(omega[0]), float(omega[1])), travel)
+
+    def _solve(self, goal: np.ndarray, q0: np.ndarray, guesses: list[np.ndarray], omega0: tuple[float, float],
+               max_travel: float) -> np.ndarray | None:
+        lo = np.maximum(self.q_low, q0 - max_travel)
+        hi = np.minimum(self.q_high, q0 + max_travel)
+        if np.any(lo >= hi):
+            return None
+        for guess in guesses:
             x0 = np.clip(guess, lo + 1e-6, hi - 1e-6)
-            sol = least_squares(self.residuals, x0, bounds=(lo, hi), args=(goal, q0), method="trf",
-                                xtol=1e-10, ftol=1e-10, max_nfev=300)
-            if self.check(sol.x, goal, q0):
+            sol = least_squares(self.residuals, x0, bounds=(lo, hi), args=(goal, q0, omega0, max_travel),
+                                method="trf", xtol=1e-10, ftol=1e-10, max_nfev=300)
+            if self.check(sol.x, goal, q0, omega0, max_travel):
                 return sol.x
         return None
 

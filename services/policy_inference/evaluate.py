@@ -109,6 +109,8 @@ def summarize(results: list[RolloutResult]) -> dict:
             "p95": float(np.percentile(errors, 95)) if n else None,
         },
         "mean_steps": float(np.mean([r.steps for r in results])) if n else None,
+        "refined_rate": rate(sum(r.refined_steps > 0 for r in results), n),
+        "mean_policy_steps": float(np.mean([r.policy_steps for r in results])) if n else None,
     }
 
 
@@ -122,6 +124,7 @@ def target_report(result: RolloutResult) -> dict:
         "success": result.success,
         "final_error_m": result.final_error_m,
         "steps": result.steps,
+        "policy_steps": result.policy_steps,
         "joint_range_rad": [[float(q[:, j].min()), float(q[:, j].max())] for j in range(6)],
         "joint_first_last_rad": [[float(q[0, j]), float(q[-1, j])] for j in range(6)],
         "alpha1_range_rad": [float(a[:, 0].min()), float(a[:, 0].max())],
@@ -172,6 +175,7 @@ def evaluate(policy: object, settings: EvalSettings | None = None, name: str = "
         "targets": {n: target_report(r) for n, r in targets.items()},
         "targets_rejected": rejected,
         "ms_per_step": 1e3 * wall / max(steps, 1),
+        "ms_per_plan": 1e3 * wall / max(len(all_octants) + len(heldout), 1),
         "rollouts": len(all_octants) + len(heldout),
     }
     return report, targets
@@ -207,8 +211,8 @@ def markdown(reports: list[dict]) -> str:
                        "targets for which the rule planner finds no human-like pose.")
     out += ["", "### Human rules among successes: held at every step after the start / kept once held / at the end", "",
             "| planner | set | " + " | ".join(HUMAN_RULES)
-            + " | all at end | all kept once held + at end | all at every step | median error | p95 error |",
-            "|---|---|" + "---|" * (len(HUMAN_RULES) + 5)]
+            + " | all at end | all kept once held + at end | all at every step | median error | p95 error | refined |",
+            "|---|---|" + "---|" * (len(HUMAN_RULES) + 6)]
     for rep in reports:
         sets = [("octants", rep["octants_all"]), ("held-out", rep["heldout"])]
         sets += [(label, rep[key]) for label, key in (("octants, rule-feasible", "octants_all_rule_feasible"),
@@ -219,14 +223,15 @@ def markdown(reports: list[dict]) -> str:
             err = s["final_error_m"]
             out.append(f"| {rep['policy']} | {label} | " + " | ".join(cells)
                        + f" | {_pct(s['at_end_rate']['all_hold'])} | {_pct(s['all_kept_rate'])} | {_pct(s['humanlike_rate'])}"
-                       + f" | {100 * err['median']:.2f} cm | {100 * err['p95']:.2f} cm |")
+                       + f" | {100 * err['median']:.2f} cm | {100 * err['p95']:.2f} cm | {_pct(s.get('refined_rate'))} |")
     out += ["", "### Joint ranges [rad] over the waypoints (seed 0 Table 3)", "",
-            "| planner | target | success | error | joint 1 | joint 2 | joint 3 | joint 4 | joint 5 | joint 6 |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            "| planner | target | success | error | steps: policy + refined | joint 1 | joint 2 | joint 3 | joint 4 | joint 5 | joint 6 |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for rep in reports:
         for n, t in rep["targets"].items():
+            own = t.get("policy_steps", t["steps"])
             out.append(f"| {rep['policy']} | {n} {tuple(t['goal_m'])} | {t['success']} | {100 * t['final_error_m']:.2f} cm | "
-                       + " | ".join(_rng(r) for r in t["joint_range_rad"]) + " |")
+                       f"{own} + {t['steps'] - own} | " + " | ".join(_rng(r) for r in t["joint_range_rad"]) + " |")
     out += ["", "### Shoulder and elbow angles α1′, α2′ [rad] (seed 0 Table 4; ours: all waypoints / after the start)", "",
             "| planner | target | α1′ | α2′ | seed α1′ | seed α2′ | β1′ first → last | β1′ non-increasing |",
             "|---|---|---|---|---|---|---|---|"]

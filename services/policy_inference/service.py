@@ -14,6 +14,11 @@ when its ``goal_id`` can still be read), lies outside the arm's workspace (beyon
 the base column, below the table: `rollout.Workspace`), the rollout ends in a collision, or no
 policy could be loaded at start.
 
+A rollout that ends with a human rule broken is finished by the rule planner (``--refine``, on by
+default; `rollout.refine`): the waypoints then hold the policy's steps up to a hand-over waypoint
+and the planner's after it, and ``policy_steps`` says which is which. ``--no-refine`` publishes the
+policy's waypoints alone; the rule-blind ``--planner dls`` baseline is never refined.
+
 ``--planner dls`` swaps the actor for rollout.py's damped-least-squares baseline (same action
 space and rollout, blind to the human rules, which the waypoints then report as broken): for
 comparison, and to run the stack before a policy is trained.
@@ -72,7 +77,9 @@ class PolicyInference:
         self._lock = threading.Lock()
         self.planner: ReachPlanner | None = None
         self.load_error = ""
-        rollout = RolloutSettings(stop_on=settings.stop_on)
+        # the rule-blind baseline is never refined, and a rollout that never stops leaves no steps to refine in
+        refine = settings.refine and settings.planner == "policy" and settings.stop_on != "never"
+        rollout = RolloutSettings(stop_on=settings.stop_on, refine=refine)
         if settings.planner == "dls":
             self.planner = ReachPlanner(dls_policy(ReachEnv(rollout.env)), rollout)  # its Jacobians on its own model
             node.detail["policy"] = "dls baseline (damped least squares, rule-blind)"
@@ -135,9 +142,10 @@ class PolicyInference:
             predicted_error_m=result.final_error_m,
             tolerance_m=goal.tolerance_m,
             rules=rule_summary(result),
+            policy_steps=result.policy_steps,
         )
-        log.info("goal %s: %d steps, predicted error %.4f m, all rules at end %s (%.1f ms)", goal.goal_id,
-                 result.steps, result.final_error_m, result.held_at_end["all_hold"], plan_ms)
+        log.info("goal %s: %d steps (%d refined), predicted error %.4f m, all rules at end %s (%.1f ms)", goal.goal_id,
+                 result.steps, result.refined_steps, result.final_error_m, result.held_at_end["all_hold"], plan_ms)
 
 
 def main(settings: Settings) -> None:

@@ -150,7 +150,9 @@ def _follow(follower: _Follower, target: np.ndarray, args: argparse.Namespace) -
             continue
         if isinstance(event, JointWaypoints):
             steps = len(event.matrix()) - 1
-            print(f"planned by {event.header.source}: {steps} policy steps, predicted error "
+            own = steps if event.policy_steps is None else event.policy_steps
+            split = f"{steps} policy steps" if own == steps else f"{steps} steps ({own} policy, {steps - own} rule refinement)"
+            print(f"planned by {event.header.source}: {split}, predicted error "
                   f"{100 * event.predicted_error_m:.2f} cm; {_rules_line(event.rules)}")
         elif event.state == "planned":
             print(f"timed by {event.header.source}: {event.reason}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -37,10 +37,15 @@ class GoalStatus(Message):
 
 
 class JointWaypoints(Message):
-    """The policy's joint-angle sequence Φ for one goal (training host → control host)."""
+    """The policy's joint-angle sequence Φ for one goal (training host → control host).
+
+    Version 3 added ``policy_steps`` (optional: without it every waypoint is the policy's), so
+    version 2 messages still decode (MIN_VERSION).
+    """
 
     SCHEMA = "mimic.JointWaypoints"
-    VERSION = 2  # 2: tolerance_m
+    VERSION = 3  # 2: tolerance_m; 3: policy_steps
+    MIN_VERSION: ClassVar[int] = 2
 
     goal_id: str
     names: tuple[str, ...]
@@ -49,12 +54,18 @@ class JointWaypoints(Message):
     predicted_error_m: float = Field(ge=0, description="policy-model distance to the goal at the end [m]")
     tolerance_m: float = Field(default=0.01, gt=0, le=0.2, description="the goal's success radius [m]")
     rules: dict[str, bool] = Field(default_factory=dict, description="human motion rules held along Φ")
+    policy_steps: int | None = Field(
+        default=None, ge=0, description="waypoints 1..policy_steps are the policy's, the later ones the rule "
+        "planner's refinement (policy-inference --refine); None: all of them the policy's")
 
     @model_validator(mode="after")
     def _consistent(self) -> "JointWaypoints":
         _check_names("jaco2", self.names)
         if not self.waypoints or len(self.waypoints) % len(self.names):
             raise ValueError(f"waypoints must hold a positive multiple of {len(self.names)} values")
+        if self.policy_steps is not None and self.policy_steps >= len(self.waypoints) // len(self.names):
+            raise ValueError(f"policy_steps {self.policy_steps} must be below the {len(self.waypoints) // len(self.names)} waypoints "
+                             "(row 0 is the start pose)")
         return self
 
     def matrix(self) -> np.ndarray:

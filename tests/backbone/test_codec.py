@@ -107,3 +107,23 @@ def test_a_schema_that_grew_an_optional_field_still_reads_its_older_version_and_
         bad = {**v1, "header": {**v1["header"], "version": version}}
         with pytest.raises(DecodeError, match=f"version {version} is not supported; this input takes versions 1 to 2"):
             codec.decode(codec.msgpack.packb(codec._pack_floats(bad)), JointTargets)
+
+
+def test_joint_waypoints_v3_adds_policy_steps_and_still_reads_v2():
+    """JointWaypoints v3 added policy_steps (optional, where the policy's waypoints end): a v2 payload
+    decodes with None; a policy_steps at or past the last waypoint is refused."""
+    from shared.messages import JointWaypoints
+
+    obj = SAMPLES["mimic.JointWaypoints"].model_dump(mode="python")
+    assert obj["header"]["version"] == JointWaypoints.VERSION == 3
+    v2 = {**obj, "header": {**obj["header"], "version": 2}}
+    v2.pop("policy_steps", None)
+    decoded = codec.decode(codec.msgpack.packb(codec._pack_floats(v2)), JointWaypoints)
+    assert decoded.policy_steps is None and decoded.header.version == 2
+    rows = len(obj["waypoints"]) // len(obj["names"])
+    ok = {**obj, "policy_steps": rows - 1}
+    assert codec.decode(codec.msgpack.packb(codec._pack_floats(ok)), JointWaypoints).policy_steps == rows - 1
+    for bad_steps in (rows, -1):
+        bad = {**obj, "policy_steps": bad_steps}
+        with pytest.raises(DecodeError, match="policy_steps"):
+            codec.decode(codec.msgpack.packb(codec._pack_floats(bad)), JointWaypoints)

@@ -101,10 +101,37 @@ def test_each_seed_goal_gets_waypoints_from_the_octant_start_that_forward_kinema
             assert wp.rules["reached"] == (error <= 0.01)
             assert {"angles_ok_at_end", "omega_ok_kept", "order_ok_every_step", "beta_ok_at_end", "all_hold"} <= set(wp.rules)
             assert wp.header.source.startswith("policy-inference/")
+            # refinement (on by default) is kept only when it ends with every rule held
+            assert wp.policy_steps is not None and 0 <= wp.policy_steps <= len(phi) - 1
+            if wp.policy_steps < len(phi) - 1:
+                assert wp.rules["all_hold"] and wp.rules["reached"]
         assert _decoded(statuses, GoalStatus) == []  # an accepted goal gets no rejection
+        refined = [wp for wp in _decoded(waypoints, JointWaypoints) if wp.policy_steps < len(wp.matrix()) - 1]
+        assert refined, "the untrained actor breaks the rules; the rule planner should finish some of its reaches"
     finally:
         waypoints.close()
         statuses.close()
+
+
+def test_without_refinement_every_waypoint_is_the_policys(router, bus, policy_dir):
+    """--no-refine: the actor's rollout as it is (policy_steps = every step), whatever the rules say."""
+    svc = ServiceProcess(router, "services.policy_inference", "policy-inference", "--policy", str(policy_dir),
+                         "--no-refine", root="pinr")
+    waypoints = Collector(bus, "pinr/jaco2/waypoints")
+    pub = bus.declare_publisher("pinr/jaco2/goal")
+    try:
+        svc.wait_alive(bus, 60.0)
+        time.sleep(0.2)
+        ids = [_send_goal(pub, g) for g in GOALS.values()]
+        _wait(lambda: len(waypoints.samples) >= len(ids))
+        got = _decoded(waypoints, JointWaypoints)
+        assert [wp.goal_id for wp in got] == ids
+        assert all(wp.policy_steps == len(wp.matrix()) - 1 for wp in got)
+        assert not all(wp.rules["all_hold"] for wp in got)
+    finally:
+        pub.undeclare()
+        waypoints.close()
+        svc.stop()
 
 
 def test_every_goal_of_a_burst_is_answered_in_order(service, bus, goal_pub):

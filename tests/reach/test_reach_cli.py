@@ -91,7 +91,11 @@ def test_mimic_reach_moves_the_simulated_arm_to_the_target_and_reports_the_measu
         last.close()
     out = result.stdout
     assert result.returncode == 0, out + result.stderr[-3000:]
-    assert re.search(r"planned by policy-inference/\S+: \d+ policy steps, predicted error [\d.]+ cm", out), out
+    split = r"(\d+ policy steps|(?P<n>\d+) steps \((?P<own>\d+) policy, (?P<ref>\d+) rule refinement\))"
+    planned = re.search(rf"planned by policy-inference/\S+: {split}, predicted error [\d.]+ cm", out)
+    assert planned, out
+    if planned["n"]:  # a refined plan says how its waypoints split
+        assert int(planned["own"]) + int(planned["ref"]) == int(planned["n"]) and int(planned["ref"]) > 0
     assert "timed by trajectory-planning" in out and "executing" in out
     printed = float(re.search(r"executed in physics: final end-effector error ([\d.]+) cm", out).group(1))
     assert state is not None and state.header.source.startswith("simulation-jaco2/")

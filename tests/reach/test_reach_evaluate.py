@@ -142,3 +142,24 @@ def test_script_evaluates_one_report_per_stop_rule_and_refuses_an_unknown_rule(t
     assert (tmp_path / "fig18_beta1_distance_dls_stop_reached.png").is_file()
     with pytest.raises(SystemExit):
         module.main([*args, "--stop-on", "sometimes"])
+
+
+def test_script_evaluates_the_policy_with_and_without_rule_refinement(tmp_path):
+    """--refine on,off: one report each for the committed policy (the baseline is never refined);
+    refined, at least as many successes hold every rule at the end; a bad value is refused."""
+    spec = importlib.util.spec_from_file_location("evaluate_reach", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    args = ["--baseline", "dls", "--per-octant", "3", "--heldout", "4", "--no-rule-feasible", "--stop-on", "reached",
+            "--out", str(tmp_path)]
+    assert module.main([*args, "--refine", "on,off"]) == 0
+    reports = {r["policy"]: r for r in json.loads((tmp_path / "reach_eval.json").read_text())}
+    assert set(reports) == {"ddpg_her+refine", "ddpg_her", "dls"}
+    assert reports["ddpg_her+refine"]["refine"] and not reports["ddpg_her"]["refine"] and not reports["dls"]["refine"]
+    refined, plain = (reports[k]["octants_all"] for k in ("ddpg_her+refine", "ddpg_her"))
+    held = lambda s: s["at_end_rate"]["all_hold"] * s["successes"]  # noqa: E731
+    assert held(refined) >= held(plain) and refined["refined_rate"] > 0 and plain["refined_rate"] == 0
+    assert (tmp_path / "fig17_elbow_wrist_ddpg_her_refine.png").is_file()
+    for bad in (["--refine", "maybe"], ["--refine", "on", "--stop-on", "never"]):
+        with pytest.raises(SystemExit):
+            module.main([*args[:-4], "--out", str(tmp_path), *bad])
