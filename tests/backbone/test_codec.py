@@ -92,21 +92,31 @@ def test_peek_str_reads_a_string_field_of_a_payload_that_does_not_validate():
     assert codec.peek_str(b"\xc1garbage", "goal_id") is None
 
 
+def _payload(obj: dict) -> bytes:
+    return codec.msgpack.packb(codec._pack_floats(obj))
+
+
+def _older(schema: str, version: int, field: str) -> dict:
+    """A sample message as its older ``version`` wrote it: the header says so and ``field`` is absent."""
+    obj = SAMPLES[schema].model_dump(mode="python")
+    old = {**obj, "header": {**obj["header"], "version": version}}
+    old.pop(field, None)
+    return old
+
+
 def test_a_schema_that_grew_an_optional_field_still_reads_its_older_version_and_nothing_else():
     """JointTargets v2 added torso_tilt (optional): a v1 payload without it decodes (torso_tilt None);
     versions 0 and 3 are refused."""
     from shared.messages import JointTargets
 
-    obj = SAMPLES["mimic.JointTargets"].model_dump(mode="python")
-    assert obj["header"]["version"] == JointTargets.VERSION == 2
-    v1 = {**obj, "header": {**obj["header"], "version": 1}}
-    v1.pop("torso_tilt", None)
-    decoded = codec.decode(codec.msgpack.packb(codec._pack_floats(v1)), JointTargets)
+    assert SAMPLES["mimic.JointTargets"].header.version == JointTargets.VERSION == 2
+    v1 = _older("mimic.JointTargets", 1, "torso_tilt")
+    decoded = codec.decode(_payload(v1), JointTargets)
     assert decoded.torso_tilt is None and decoded.header.version == 1
     for version in (0, 3):
         bad = {**v1, "header": {**v1["header"], "version": version}}
         with pytest.raises(DecodeError, match=f"version {version} is not supported; this input takes versions 1 to 2"):
-            codec.decode(codec.msgpack.packb(codec._pack_floats(bad)), JointTargets)
+            codec.decode(_payload(bad), JointTargets)
 
 
 def test_joint_waypoints_v3_adds_policy_steps_and_still_reads_v2():
@@ -116,14 +126,10 @@ def test_joint_waypoints_v3_adds_policy_steps_and_still_reads_v2():
 
     obj = SAMPLES["mimic.JointWaypoints"].model_dump(mode="python")
     assert obj["header"]["version"] == JointWaypoints.VERSION == 3
-    v2 = {**obj, "header": {**obj["header"], "version": 2}}
-    v2.pop("policy_steps", None)
-    decoded = codec.decode(codec.msgpack.packb(codec._pack_floats(v2)), JointWaypoints)
+    decoded = codec.decode(_payload(_older("mimic.JointWaypoints", 2, "policy_steps")), JointWaypoints)
     assert decoded.policy_steps is None and decoded.header.version == 2
     rows = len(obj["waypoints"]) // len(obj["names"])
-    ok = {**obj, "policy_steps": rows - 1}
-    assert codec.decode(codec.msgpack.packb(codec._pack_floats(ok)), JointWaypoints).policy_steps == rows - 1
+    assert codec.decode(_payload({**obj, "policy_steps": rows - 1}), JointWaypoints).policy_steps == rows - 1
     for bad_steps in (rows, -1):
-        bad = {**obj, "policy_steps": bad_steps}
         with pytest.raises(DecodeError, match="policy_steps"):
-            codec.decode(codec.msgpack.packb(codec._pack_floats(bad)), JointWaypoints)
+            codec.decode(_payload({**obj, "policy_steps": bad_steps}), JointWaypoints)
