@@ -27,7 +27,7 @@ class Settings(ServiceSettings):
         "held-out targets but stays there on only 16 % (models/policies/jaco2_reach/eval)")
     refine: bool = Field(
         True, description="finish a rollout that ends with a human rule broken with the rule planner "
-        "(rollout.refine: a human-like pose within the steps left, reached by per-joint steps; the waypoints' "
+        "(rollout.refine: a human-like pose within the steps left, reached along a straight joint-space line; the waypoints' "
         "policy_steps says where the policy's part ends); --no-refine: the policy's waypoints alone")
 
 

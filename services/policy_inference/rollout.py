@@ -223,12 +223,13 @@ def refine(env: ReachEnv, refiner: RulePlanner, goal: np.ndarray, options: dict,
     From the policy's last waypoint first, then 2 and 4 waypoints earlier, then from the start pose
     (the rule planner's own path), until one works: a human-like pose q* within the travel the episode's remaining steps allow
     from waypoint k (``RulePlanner.solve_from``: position within 2 mm, α′ ranges, elbow–wrist
-    order, β1′, Ω2 < Ω3 over the whole path), reached by per-joint steps at the refiner's speed in
+    order, β1′, Ω2 < Ω3 over the whole path), reached along a straight joint-space line, the
+    joint with the most travel at the refiner's speed (the full per-step bound), in
     the same env (rules, Ω and collisions are the env's), stopping at the first waypoint where
     every rule holds. A hand-over is accepted when that path ends with every rule held and no
     collision. Earlier hand-overs give the planner more steps: the policy's own path can end in a
     pose (e.g. the wrist turned the other way) farther from every human-like pose than the steps
-    left allow (committed policy, 200 held-out targets: 164 refined from the last waypoint, 12 from
+    left allow (committed policy, 200 held-out targets, per-joint path: 164 refined from the last waypoint, 12 from
     2 back, 7 from 4 back, 3 with no human-like pose at all). None when no hand-over works (the
     policy's waypoints then stand).
     """
@@ -285,8 +286,10 @@ class ReachPlanner:
         self.settings = settings if settings is not None else RolloutSettings()
         self.policy = as_policy(policy)
         self.env = ReachEnv(self.settings.env)
-        # full-speed per-joint steps: the refinement finishes a reach, it is not imitated by an actor
-        self.refiner = RulePlanner(self.settings.env, DemoSettings(speed=1.0)) if self.settings.refine else None
+        # a full-speed straight joint-space line: the refinement finishes a reach, no actor imitates it; of the
+        # demos' two paths it breaks fewer rules on the way (200 held-out targets, committed policy: elbow-wrist
+        # order at every step 98 % against 92 % per joint, every rule kept once held 82.5 % against 73 %)
+        self.refiner = RulePlanner(self.settings.env, DemoSettings(speed=1.0, path="line")) if self.settings.refine else None
 
     def validate(self, goal: object) -> np.ndarray:
         """The goal as (3,) floats; raises GoalRejected (reason in REJECT_REASONS)."""
