@@ -42,6 +42,19 @@ class BalanceSettings:
     (seed 2 §5 treats imitation as quasi-static: faster motion topples the robot in physics even
     with the static CoM inside the polygon); droop_compensation: add the static gravity torque /
     servo kp to each setpoint (position servos sag under load; NAO's hip roll by ~2 deg on one leg);
+    hold_leg_weight / place_leg_weight: the leg joints' tracking weight while the support machine or
+    the gait holds them (target rate 0: they move only as far as the feet, CoM and torso tasks
+    need), ramped back to 1 over leg_blend_s; place_leg_weight while the free foot is set flat and
+    lowered (FLATTEN, LOWER), hold_leg_weight in the other held phases (shift, lift, walking).
+    Why 0.2 (was 0.1 for all): the held legs bend less for the torso-tilt and CoM tasks, so they
+    stay nearer the person's (measured, scripts/bench_imitation_inprocess.py --tilt on --no-bypass,
+    noise seeds 0, 1, 2, 0 falls: double-support WBF/LLF walk +.002-.003/+.004-.005, punch
+    +.006-.012/+.002-.005, every clip's all-frame WBF and LLF equal or higher). Why 0.1 while
+    placing: 0.2-0.3 there made the foot bounce at touch-down (the physical CoM 35-44 mm outside
+    the contacts for a period or two on the walk clip; the one-leg physics test failed at 0.25);
+    0.3 everywhere raised walk further but failed the one-leg physics test at touch-down, 0.5 and
+    1.0 let the physical CoM leave the feet by 9-59 mm on walk, punch and dance_a (seed 0); 0.3 with
+    0.1 while placing gave walk and punch +.001-.002 with the torso tilt but walk WBF -.005 without.
     leg_blend_s: when the legs go back to imitating (single support reached, back in double
     support) their target rates and weights ramp up over this time [s]: a leg that snapped back to
     its target at full rate rocks the support foot onto an edge in physics;
@@ -97,7 +110,8 @@ class BalanceSettings:
     com_height_weight: float = 30.0
     swing_weight: float = 300.0
     torso_weight: float = 10.0
-    hold_leg_weight: float = 0.1
+    hold_leg_weight: float = 0.2
+    place_leg_weight: float = 0.1
     leg_blend_s: float = 2.0
     walk_arm_speed: float = 2.0
     walk_settle_s: float = 0.3
@@ -124,6 +138,9 @@ class BalanceSettings:
             raise ModelError(f"BalanceSettings: walk_stop must be one of {WALK_STOPS}, got {self.walk_stop!r}")
         if not self.walk_settle_s >= 0:
             raise ModelError(f"BalanceSettings: walk_settle_s must be >= 0 [s], got {self.walk_settle_s}")
+        if not (0 < self.hold_leg_weight <= 1 and 0 < self.place_leg_weight <= 1):
+            raise ModelError("BalanceSettings: hold_leg_weight and place_leg_weight must lie in (0, 1], got "
+                             f"{self.hold_leg_weight} and {self.place_leg_weight}")
         if not self.leg_blend_s > 0:
             raise ModelError(f"BalanceSettings: leg_blend_s must be > 0 [s], got {self.leg_blend_s}")
         if not (self.torso_tilt_weight >= 0 and self.torso_tilt_rate > 0
@@ -438,7 +455,8 @@ class BalanceController:
 
     def _weights(self, plan: TickPlan) -> np.ndarray:
         w = np.ones(len(NAO_JOINTS))
-        hold = self.settings.hold_leg_weight
+        s = self.settings
+        hold = s.place_leg_weight if plan.phase in (Phase.FLATTEN, Phase.LOWER) else s.hold_leg_weight
         w[self._legs] = hold + (1.0 - hold) * self._leg_blend
         return w
 

@@ -44,3 +44,28 @@ def test_the_balancer_leans_the_torso_toward_the_tilt_keeps_its_heading_and_the_
 def test_a_non_finite_tilt_is_rejected() -> None:
     with pytest.raises(ModelError, match="torso tilt"):
         BalanceController().step(None, "double", torso_tilt=(float("nan"), 0.0))
+
+
+def test_legs_held_by_a_shift_move_less_with_a_larger_hold_weight_and_the_shift_still_ends() -> None:
+    """BalanceSettings.hold_leg_weight: while the support machine holds the legs (the CoM shift to
+    one foot, the person leaning 0.4 rad forward), their joints move the less the larger their
+    weight, and the shift still brings the CoM over the foot and lifts it; weights outside (0, 1]
+    are rejected."""
+    moved = {}
+    for weight in (0.1, 0.2, 1.0):
+        ctrl = BalanceController(BalanceSettings(hold_leg_weight=weight))
+        ctrl.reset()
+        q0 = ctrl.stable_pose[ctrl._legs].copy()
+        phases = []
+        for _ in range(150):
+            phases.append(ctrl.step(None, "left", torso_tilt=(0.0, 0.4)).diagnostics.phase)
+            if phases[-1] != "shift":
+                break
+        assert phases[0] == "shift" and phases[-1] == "lift", f"weight {weight}: {phases[-1]} after {len(phases)} periods"
+        moved[weight] = float(np.abs(ctrl.stable_pose[ctrl._legs] - q0).sum())
+    assert moved[1.0] < moved[0.2] < moved[0.1], moved
+    for bad in (0.0, 1.5):
+        with pytest.raises(ModelError, match="hold_leg_weight"):
+            BalanceSettings(hold_leg_weight=bad)
+    with pytest.raises(ModelError, match="place_leg_weight"):
+        BalanceSettings(place_leg_weight=-0.1)
