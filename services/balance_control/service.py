@@ -247,7 +247,8 @@ class BalanceControl:
         if worst <= 1.0:
             return walk
         self.walks_clipped += 1
-        log.warning("walk command %s beyond the planner's limits ±%s: scaled by %.2f", tuple(v.round(3)), tuple(limits), 1 / worst)
+        log.warning("walk command (dx %.3f m, dy %.3f m, turn %.3f rad) beyond the planner's limits ±(%.3f, %.3f, %.3f): "
+                    "scaled by %.2f", *v, *limits, 1 / worst)
         return WalkCommand(*(v / worst).tolist())
 
     def _publish_detail(self) -> None:
