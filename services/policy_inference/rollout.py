@@ -220,29 +220,29 @@ def refine(env: ReachEnv, refiner: RulePlanner, goal: np.ndarray, options: dict,
            rows: list[tuple]) -> tuple[int, list, list] | None:
     """Finish a policy's path with the rule planner: (hand-over waypoint k, its end effectors, its rows) or None.
 
-    From the policy's last waypoint first, then 2 and 4 waypoints earlier, then from the start pose
-    (the rule planner's own path), until one works: a human-like pose q* within the travel the episode's remaining steps allow
-    from waypoint k (``RulePlanner.solve_from``: position within 2 mm, α′ ranges, elbow–wrist
-    order, β1′, Ω2 < Ω3 over the whole path), reached along a straight joint-space line, the
-    joint with the most travel at the refiner's speed (the full per-step bound), in
-    the same env (rules, Ω and collisions are the env's), stopping at the first waypoint where
-    every rule holds. A hand-over is accepted when that path ends with every rule held and no
-    collision. Earlier hand-overs give the planner more steps: the policy's own path can end in a
-    pose (e.g. the wrist turned the other way) farther from every human-like pose than the steps
-    left allow (committed policy, 200 held-out targets, per-joint path: 164 refined from the last waypoint, 12 from
-    2 back, 7 from 4 back, 3 with no human-like pose at all). None when no hand-over works (the
-    policy's waypoints then stand).
+    Hand-overs from the policy's last waypoint, then 2 and 4 waypoints earlier, then the start pose
+    (the rule planner's own path), until one works: ``RulePlanner.solve_from`` finds a human-like
+    pose q* within the travel the episode's remaining steps allow from waypoint k (position within
+    2 mm, α′ ranges, elbow–wrist order, β1′, Ω2 < Ω3 over the whole path); the arm goes there along
+    a straight joint-space line, the joint with the most travel at the refiner's speed (the full
+    per-step bound), in the same env (rules, Ω and collisions are the env's), stopping at the first
+    waypoint where every rule holds. A hand-over is accepted when that path ends with every rule
+    held and no collision. Earlier hand-overs give the planner more steps: the policy's own path
+    can end in a pose (e.g. the wrist turned the other way) farther from every human-like pose
+    than the steps left allow (committed policy, 200 held-out targets, per-joint path: 164 refined
+    from the last waypoint, 12 from 2 back, 7 from 4 back, 3 with no human-like pose at all). None
+    when no hand-over works (the policy's waypoints then stand).
     """
     all_hold = END_RULES.index("all_hold")
     q = np.array([row[0] for row in rows])
-    omega = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(q[:, 1]))) if len(q) > 1 else []]), \
-        np.concatenate([[0.0], np.cumsum(np.abs(np.diff(q[:, 2]))) if len(q) > 1 else []])
+    # Ω2, Ω3 (eq. 9) accumulated up to each waypoint: the env's sums of |Δq2|, |Δq3| per step
+    spent = np.vstack([np.zeros((1, 2)), np.cumsum(np.abs(np.diff(q[:, 1:3], axis=0)), axis=0)])
     last = len(rows) - 1
     for k in dict.fromkeys(max(last - back, 0) for back in (*HANDOVER_BACK_STEPS, last)):  # last, last − 2, last − 4, 0
         steps_left = env.settings.max_steps - k
         if steps_left <= 0:
             continue
-        q_star = refiner.solve_from(goal, q[k], (float(omega[0][k]), float(omega[1][k])), steps_left)
+        q_star = refiner.solve_from(goal, q[k], (float(spent[k, 0]), float(spent[k, 1])), steps_left)
         if q_star is None:
             continue
         obs, _ = env.reset(options=options)
