@@ -2,6 +2,9 @@
 
 The forward pass is numpy, not torch: for a 3 x 256 MLP one call is a few tens of µs, where torch's
 per-call dispatch alone costs about as much; torch is only needed to read the weights file.
+`Policy.act` (one observation, what policy-inference calls each step) takes a scalar path for the
+Z4 turn and the normalisation: the batch path's ~30 numpy calls on 3-vectors cost more than the
+MLP itself. Both compute the same float32/float64 operations (tests compare them).
 """
 
 from __future__ import annotations
@@ -58,6 +61,18 @@ class Policy:
             self.dist_mean, self.dist_std = f32("dist_mean"), f32("dist_std")
         low, high = f32("action_low"), f32("action_high")
         self.action_mid, self.action_half = (high + low) / 2, (high - low) / 2
+        # the single-observation path: one normalisation over [obs, goal, goal − achieved] concatenated
+        means, stds = [self.obs_mean, self.goal_mean], [self.obs_std, self.goal_std]
+        if self.goal_delta:
+            means.append(self.delta_mean), stds.append(self.delta_std)
+        self._mean_cat, self._std_cat = np.concatenate(means), np.concatenate(stds)
+        z4 = stats["ddpg"].get("z4")
+        self._z4 = None
+        if z4 is not None:
+            # cos, sin of k·π/2 exactly as canonicalize computes them (numpy's, not math's)
+            theta = np.arange(4) * (np.pi / 2)
+            self._z4 = (tuple(z4["positions"]), z4["joint"], np.asarray(z4["joint_offsets"], np.float32),
+                        np.cos(theta).tolist(), np.sin(theta).tolist())
 
     @classmethod
     def load(cls, directory: Path | str) -> Policy:
@@ -100,9 +115,39 @@ class Policy:
                 np.maximum(x, 0.0, out=x)
         return np.tanh(x)
 
+    def _features_one(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """`features` for one observation (1-D float32 arrays), with Python scalars for the Z4 turn."""
+        obs, achieved, goal = obs.copy(), achieved.copy(), goal.copy()
+        if self._z4 is not None:
+            positions, joint, offsets, cos, sin = self._z4
+            x, y = float(goal[0]), float(goal[1])
+            k = (0 if x >= 0 else 1) if y >= 0 else (2 if x < 0 else 3)
+            c, s = cos[k], sin[k]
+            for v, at in [(obs, i) for i in positions] + [(achieved, 0), (goal, 0)]:
+                a, b = float(v[at]), float(v[at + 1])
+                v[at], v[at + 1] = c * a + s * b, c * b - s * a  # float64 products, stored as float32
+            if joint is not None:
+                obs[joint] -= offsets[k]
+        c, n = self.clip_obs, self.norm_clip
+        obs, achieved, goal = np.clip(obs, -c, c), np.clip(achieved, -c, c), np.clip(goal, -c, c)
+        parts = [obs, goal, goal - achieved] if self.goal_delta else [obs, goal]
+        x = np.clip((np.concatenate(parts) - self._mean_cat) / self._std_cat, -n, n)
+        if self.log_distance:
+            x = np.concatenate([x, np.clip((log_distance(achieved, goal) - self.dist_mean) / self.dist_std, -n, n)])
+        return x.astype(np.float32, copy=False)
+
     def act(self, observation: dict) -> np.ndarray:
         """Action for one goal-env observation dict (keys observation/achieved_goal/desired_goal)."""
-        u = self.act_normalized(np.asarray(observation["observation"], np.float32),
-                                np.asarray(observation["achieved_goal"], np.float32),
-                                np.asarray(observation["desired_goal"], np.float32))
+        obs = np.asarray(observation["observation"], np.float32)
+        achieved = np.asarray(observation["achieved_goal"], np.float32)
+        goal = np.asarray(observation["desired_goal"], np.float32)
+        if obs.ndim != 1:
+            u = self.act_normalized(obs, achieved, goal)
+        else:
+            x = self._features_one(obs, achieved, goal)
+            for i, (w, b) in enumerate(self.weights):
+                x = x @ w + b
+                if i < len(self.weights) - 1:
+                    np.maximum(x, 0.0, out=x)
+            u = np.tanh(x)
         return self.action_mid + self.action_half * u

@@ -251,3 +251,25 @@ def test_saved_policy_with_the_log_distance_feature_matches_the_torch_actor(tmp_
                                                                      ob["desired_goal"]), atol=1e-5)
     np.testing.assert_allclose(log_distance(np.zeros(3), np.array([0.0, 3.0, 4.0])), [np.log(5.0)], rtol=1e-6)
     np.testing.assert_allclose(log_distance(np.zeros(3), np.zeros(3)), [np.log(1e-3)], rtol=1e-6)
+
+
+def test_the_single_observation_path_equals_the_batch_path_bit_for_bit():
+    """Policy.act's scalar Z4 turn and one-shot normalisation give the same features and actions as
+    the batch path, in every quadrant (the committed reach policy: Z4 with the base joint offset)."""
+    from pathlib import Path
+
+    from services.policy_inference.env import ReachEnv
+    policy = Policy.load(Path(__file__).resolve().parents[2] / "models" / "policies" / "jaco2_reach")
+    assert policy._z4 is not None and policy._z4[1] is not None
+    env, rng = ReachEnv(), np.random.default_rng(0)
+    quadrants = set()
+    for seed in range(40):
+        ob, _ = env.reset(seed=seed)
+        for _ in range(3):
+            o, a, g = (np.asarray(ob[k], np.float32) for k in ("observation", "achieved_goal", "desired_goal"))
+            quadrants.add((bool(g[0] >= 0), bool(g[1] >= 0)))
+            assert np.array_equal(policy._features_one(o, a, g), policy.features(o, a, g))
+            batch = policy.action_mid + policy.action_half * policy.act_normalized(o[None], a[None], g[None])[0]
+            assert np.array_equal(policy.act(ob), batch)
+            ob, *_ = env.step(rng.uniform(-1, 1, 6))
+    assert len(quadrants) == 4
