@@ -5,6 +5,13 @@ A :class:`Node` is one service on the bus. It declares the liveliness token
 (JSON), and any request verbs of its contract; it decodes every input with the codec, counts what
 it accepted and rejected (with the reasons), and delivers control inputs latest-value-first: a
 consumer that falls behind sees the newest sample and the older ones are dropped, never queued.
+
+Publishers follow the same split: a stream port (``latest=True``: skeletons, targets, commands,
+states) is put with congestion control DROP, so a slow link loses stale samples instead of holding
+up a control loop; an event port (``latest=False``: goals, waypoints, trajectories, goal statuses,
+modes, walk commands) is put with BLOCK, so an event is never dropped when the tx queue stays full
+(zenoh's DROP discards after a short wait; a 2 000-sample trajectory is ~0.3 MB and its goal
+statuses follow it at once; a loaded host schedules the tx thread late).
 """
 
 from __future__ import annotations
@@ -84,7 +91,7 @@ class Publisher(Generic[M]):
         self._pub = node.session.declare_publisher(
             self.key,
             encoding=zenoh.Encoding(codec.encoding_of(self.model)),
-            congestion_control=zenoh.CongestionControl.DROP,
+            congestion_control=zenoh.CongestionControl.DROP if port.latest else zenoh.CongestionControl.BLOCK,
         )
         self._seq = 0
         self._lock = threading.Lock()

@@ -206,3 +206,17 @@ def test_a_wildcard_health_query_gets_one_reply_per_service(router, session):
         for s, node in nodes:
             node.close()
             s.close()
+
+
+def test_event_ports_are_put_with_block_and_stream_ports_with_drop(router):
+    """A stream (latest=True) may lose stale samples on a full tx queue; an event (latest=False) may not."""
+    contract = dataclasses.replace(CONTRACT, produces=(Port("nao/mode", rate_hz=1), Port("nao/walk", latest=False)))
+    settings = ServiceSettings(router=router, instance="i2")
+    s = open_session(settings)
+    node = Node(s, contract, settings)
+    try:
+        assert node.publisher("nao/mode")._pub.congestion_control == zenoh.CongestionControl.DROP
+        assert node.publisher("nao/walk")._pub.congestion_control == zenoh.CongestionControl.BLOCK
+    finally:
+        node.close()
+        s.close()

@@ -69,7 +69,7 @@ class Watch:
         self.status = Collector(bus, f"{root}/jaco2/goal_status")
         self.trajectory = Collector(bus, f"{root}/jaco2/trajectory")
         self.command = Collector(bus, f"{root}/jaco2/command")
-        time.sleep(0.2)
+        time.sleep(0.5)  # the subscriptions reach the router before the first goal (0.2 s missed 'planned' under load)
 
     def statuses(self, goal_id: str) -> list[GoalStatus]:
         return [m for m in (codec.decode(p, GoalStatus) for _, p, _ in self.status.samples) if m.goal_id == goal_id]
