@@ -5,8 +5,8 @@ progress, from the setpoint being streamed, so the command stays continuous) by 
 one Ruckig state-to-state problem per waypoint section, within the Jaco2 speed limits and the
 chosen acceleration/jerk limits. Ruckig rather than TOPP-RA because Kinova's velocity loop wants
 jerk-limited setpoints whose velocity is the derivative of their position, which TOPP-RA's
-piecewise-constant acceleration does not give, and because it times 20 waypoints in about 1 ms
-against TOPP-RA's ~20–30 ms (planner.py, scripts/bench_planning.py). The sampled trajectory is published on
+piecewise-constant acceleration does not give, and because it times 20 waypoints in ~1–1.5 ms
+against TOPP-RA's ~35–55 ms (planner.py, scripts/bench_planning.py). The sampled trajectory is published on
 ``jaco2/trajectory`` and streamed on ``jaco2/command`` every 10 ms (positions and velocities of
 the same sample); after the last sample the final setpoint is held until the measured arm is at
 rest, then the end-effector error is measured by forward kinematics of the measured joints.

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -57,9 +58,26 @@ def _vector(values: object, what: str) -> np.ndarray:
     array = np.asarray(values, dtype=np.float64)
     if array.shape != (6,):
         raise WaypointError("state", f"{what} needs 6 values (joint_1..joint_6); got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not all(map(math.isfinite, array.tolist())):  # six numbers: cheaper in Python than isfinite + all
         raise WaypointError("state", f"{what} must be finite; got {array.tolist()}")
     return array
+
+
+@lru_cache(maxsize=32)
+def _bounds(limits: KinematicLimits, tol: float) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
+    """(lower − tol, upper + tol) with ±inf replaced by ±the largest double, and the winding bound per joint.
+
+    Comparing against finite bounds makes one `lower ≤ q ≤ upper` test also refuse NaN and ±inf, so the
+    common case (everything fine) costs three ufuncs; the error paths then name the culprit as before.
+    Cached per limits object (KinematicLimits hashes by identity and its arrays are read-only).
+    """
+    big = np.finfo(np.float64).max
+    lower = np.maximum(limits.position_lower - tol, -big)
+    upper = np.minimum(limits.position_upper + tol, big)
+    wind = tuple(limits.winding_rad + tol if c else math.inf for c in limits.continuous.tolist())
+    lower.setflags(write=False)
+    upper.setflags(write=False)
+    return lower, upper, wind
 
 
 def _check_limits(q: np.ndarray, limits: KinematicLimits, tol: float, what: str, rows: np.ndarray | None) -> None:
@@ -91,6 +109,10 @@ def validate_state(
     """
     q = _vector(position, "current position [rad]")
     v = np.zeros(6) if velocity is None else _vector(velocity, "current velocity [rad/s]")
+    lower, upper, wind = _bounds(limits, tolerance_rad)
+    # Six numbers: the checks in Python floats are cheaper than numpy calls (same IEEE comparisons).
+    if all(lo <= x <= hi and -w <= x <= w for x, lo, hi, w in zip(q.tolist(), lower.tolist(), upper.tolist(), wind)):
+        return q, v
     _check_limits(q, limits, tolerance_rad, "current position", None)
     wound = limits.continuous & (np.abs(q) > limits.winding_rad + tolerance_rad)
     if np.any(wound):
@@ -104,11 +126,15 @@ def unwrap_continuous(waypoints: np.ndarray, start: np.ndarray, continuous: np.n
 
     From 350° to 10° this gives 370°, i.e. the joint moves +20°, never −340°. Limited joints are unchanged.
     """
-    previous = np.vstack([start[None, :], waypoints[:-1]])
-    step = waypoints - previous
-    wrapped = np.mod(step + np.pi, 2.0 * np.pi) - np.pi  # in [-π, π)
-    resolved = start + np.cumsum(wrapped, axis=0)
-    return np.where(continuous[None, :], resolved, waypoints)
+    step = np.empty_like(waypoints)
+    np.subtract(waypoints[0], start, out=step[0])
+    np.subtract(waypoints[1:], waypoints[:-1], out=step[1:])
+    step += np.pi
+    np.mod(step, 2.0 * np.pi, out=step)
+    step -= np.pi  # in [-π, π)
+    np.add.accumulate(step, axis=0, out=step)
+    step += start
+    return np.where(continuous, step, waypoints)
 
 
 def fit_winding(waypoints: np.ndarray, start: np.ndarray, limits: KinematicLimits) -> tuple[np.ndarray, np.ndarray]:
@@ -161,23 +187,59 @@ def validate_waypoints(
     Raises:
         WaypointError: reason "shape", "non_finite", "position_limit" or "jump", with the row and joint.
     """
+    return validated_path(waypoints, current_position, limits, settings)[0][1:]
+
+
+def validated_path(
+    waypoints: object,
+    current_position: np.ndarray,
+    limits: KinematicLimits,
+    settings: ValidationSettings = ValidationSettings(),
+) -> tuple[np.ndarray, np.ndarray]:
+    """`validate_waypoints`, returning what the planner needs next: the path and each step's size.
+
+    Returns:
+        points: (N + 1, 6) — `current_position`, then the validated, unwrapped waypoints (a
+            transposed view of a joint-major (6, N + 1) array).
+        step: (N,) the largest joint change into each waypoint [rad] (after unwrapping).
+
+    Raises:
+        WaypointError: as `validate_waypoints`.
+
+    Each check is one cheap test of the whole array; only when it fails are the rows searched for
+    the first culprit, so the errors (and their order: non-finite, limits, winding, jump) are as before.
+    """
     try:
         w = np.asarray(waypoints, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise WaypointError("shape", f"waypoints must be an N×6 array of numbers: {error}") from None
     if w.ndim != 2 or w.shape[1] != 6 or w.shape[0] < 1:
         raise WaypointError("shape", f"waypoints must be N×6 (N ≥ 1, columns {', '.join(JACO2_JOINTS)}); got shape {w.shape}")
-    finite = np.isfinite(w)
-    if not np.all(finite):
-        row, col = np.argwhere(~finite)[0]
-        raise WaypointError(
-            "non_finite", f"waypoint {row}: {JACO2_JOINTS[col]} is {w[row, col]}", index=int(row), joint=JACO2_JOINTS[col]
-        )
-    _check_limits(w, limits, settings.limit_tolerance_rad, "waypoints", np.arange(len(w)))
-    resolved, turns = fit_winding(unwrap_continuous(w, current_position, limits.continuous), current_position, limits)
-    steps = np.abs(np.diff(np.vstack([current_position[None, :], resolved]), axis=0))
+    lower, upper, _ = _bounds(limits, settings.limit_tolerance_rad)
+    if not (np.less_equal(lower, w) & np.less_equal(w, upper)).all():  # NaN and ±inf fail too (finite bounds)
+        finite = np.isfinite(w)
+        if not np.all(finite):
+            row, col = np.argwhere(~finite)[0]
+            raise WaypointError(
+                "non_finite", f"waypoint {row}: {JACO2_JOINTS[col]} is {w[row, col]}", index=int(row), joint=JACO2_JOINTS[col]
+            )
+        _check_limits(w, limits, settings.limit_tolerance_rad, "waypoints", np.arange(len(w)))
+    points = np.empty((6, len(w) + 1)).T  # joint-major in memory: per-waypoint maxima over joints are then cheap
+    points[0] = current_position
+    points[1:] = unwrap_continuous(w, current_position, limits.continuous)
+    # Within ±winding_rad already (the usual case) means no turn to add: fit_winding would return 0 turns.
+    reach = np.abs(points[1:]).max(axis=0).tolist()
+    if all(r <= limits.winding_rad for r, c in zip(reach, limits.continuous.tolist()) if c):
+        turns = None
+    else:
+        points[1:], turns = fit_winding(points[1:], current_position, limits)
+    steps = np.abs(points[1:] - points[:-1])
+    step = steps.max(axis=1)
+    largest = step.tolist()
+    if turns is None and largest[0] <= settings.max_start_step_rad and max(largest[1:], default=0.0) <= settings.max_step_rad:
+        return points, step
     bounds = np.full((len(w), 6), settings.max_step_rad)
-    bounds[0] = settings.max_start_step_rad + 2.0 * math.pi * np.abs(turns)  # the long way round, when forced
+    bounds[0] = settings.max_start_step_rad + 2.0 * math.pi * np.abs(turns if turns is not None else 0.0)  # the long way round, when forced
     too_far = steps > bounds
     if np.any(too_far):
         row, col = np.argwhere(too_far)[0]
@@ -189,4 +251,4 @@ def validate_waypoints(
             index=int(row),
             joint=JACO2_JOINTS[col],
         )
-    return resolved
+    return points, step
