@@ -200,8 +200,9 @@ class RulePlanner:
         For finishing a path someone else began (rollout's rule refinement): ``omega`` holds the
         path's Ω2, Ω3 so far, the first guesses are q_from itself and q_from with joint 1 aimed at
         the goal (the arm's azimuth sets β1′), then the episode-start typical pose, then random ones
-        around q_from (``restarts`` in all); the regularisation picks the least travel from q_from. None when no guess
-        finds one within the travel.
+        around q_from (``restarts`` in all); from the start pose itself, the aimed pose and then
+        `solve`'s guesses. The regularisation picks the least travel from q_from. None when no
+        guess finds one within the travel.
         """
         goal = _checked_goal(goal)
         rng = rng if rng is not None else np.random.default_rng(0)
@@ -210,9 +211,13 @@ class RulePlanner:
         aimed = q_from.copy()
         p = self.points(q_from)
         aimed[0] = q_from[0] - _wrap(math.atan2(goal[1], goal[0]) - math.atan2(p[4][1], p[4][0]))  # q1 positive clockwise
-        guesses = [q_from.copy(), aimed, self._guesses(goal, self.start_pose(goal), rng)[0]]
-        while len(guesses) < self.settings.restarts:
-            guesses.append(q_from + rng.normal(0.0, 0.2, 6))
+        start = self.start_pose(goal)
+        if np.allclose(q_from, start):  # from the episode's start: `solve`'s own guesses (typical pose, aimed, random)
+            guesses = [aimed, *self._guesses(goal, start, rng)]
+        else:
+            guesses = [q_from.copy(), aimed, self._guesses(goal, start, rng)[0]]
+            while len(guesses) < self.settings.restarts:
+                guesses.append(q_from + rng.normal(0.0, 0.2, 6))
         return self._solve(goal, q_from, guesses, (float(omega[0]), float(omega[1])), travel)
 
     def _solve(self, goal: np.ndarray, q0: np.ndarray, guesses: list[np.ndarray], omega0: tuple[float, float],
