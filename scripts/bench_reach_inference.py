@@ -3,8 +3,9 @@
 Goal (issue 6): policy inference ≤ 0.2 ms per step. Measured in one process on the same goals:
 (a) the policy call alone (obs dict → action; also timed call by call for median and p99), (b) a whole planned reach per step (env kinematics,
 collision check, rule bookkeeping + the policy), each for the learned policy and for the DLS
-controller, (c) whole plans as policy-inference makes them (stop at the first reached waypoint),
-without and with the rule refinement (rollout.refine), median and p99 ms per plan. Without a saved policy, a stand-in numpy MLP of the trainer's shape (17 → 256 → 256 →
+controller, (c) whole plans: the policy alone (stop at the first reached waypoint), and with the
+rule refinement (rollout.refine) stopping at the first reached waypoint or, as policy-inference
+does by default, at the first one holding every rule; median and p99 ms per plan. Without a saved policy, a stand-in numpy MLP of the trainer's shape (17 → 256 → 256 →
 6, random weights) times the forward pass (said so in the output).
 Run: .venv/bin/python scripts/bench_reach_inference.py [--policy models/policies/jaco2_reach]
          [--goals 50] [--repeats 5]
@@ -126,16 +127,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"rollout step, policy:  {pol_step[0]:8.1f} {pol_step[1]:8.1f}   policy + env kinematics, collisions, rules")
     print(f"rollout step, DLS:     {dls_step[0]:8.1f} {dls_step[1]:8.1f}   policy / DLS (CPU) = {pol_step[1] / dls_step[1]:.2f}")
     print(f"planned reach (20 steps), policy: {20 * pol_step[0] / 1e3:.2f} ms wall, {20 * pol_step[1] / 1e3:.2f} ms CPU")
-    for refine in (False, True):
-        planner = ReachPlanner(learned, RolloutSettings(stop_on="reached", refine=refine))
+    for stop, refine in (("reached", False), ("reached", True), ("all_hold", True)):  # the last: policy-inference's default
+        planner = ReachPlanner(learned, RolloutSettings(stop_on=stop, refine=refine))
         ms, refined = [], 0
         for _ in range(max(args.repeats // 2, 1)):
             for g in goals:
                 t0 = time.perf_counter()
                 refined += planner.plan(g).refined_steps > 0
                 ms.append((time.perf_counter() - t0) * 1e3)
-        what = "with rule refinement   " if refine else "policy only            "
-        print(f"plan as policy-inference does, {what}: median {np.median(ms):7.2f} ms, p99 {np.percentile(ms, 99):7.2f} ms"
+        what = f"stop {stop:<8}, " + ("with rule refinement" if refine else "policy only         ")
+        print(f"plan, {what}: median {np.median(ms):7.2f} ms, p99 {np.percentile(ms, 99):7.2f} ms"
               + (f"  ({refined / len(ms):.0%} of the plans refined)" if refine else ""))
     return 0
 

@@ -21,10 +21,11 @@ class Settings(ServiceSettings):
         "in the same action space (for comparison, or before a policy is trained)")
     policy: Path = Field(DEFAULT_POLICY, description="folder of the trained actor (actor.pt + policy.json)")
     stop_on: Literal["all_hold", "reached", "never"] = Field(
-        "reached", description="end the rollout at the first waypoint where this holds: 'reached' within 1 cm "
-        "in the policy's model (the rules are reported, not required), 'all_hold' reached with every human rule held at "
-        "that waypoint, 'never' always T steps. 'reached' by default: the policy gets within 1 cm on 58 % of "
-        "held-out targets but stays there on only 16 % (models/policies/jaco2_reach/eval)")
+        "all_hold", description="end the policy's rollout at the first waypoint where this holds: 'all_hold' reached "
+        "with every human rule held there (else it runs on, and the rule refinement finishes it), 'reached' within "
+        "1 cm in the policy's model, 'never' always T steps. 'all_hold' by default: with the refinement it reaches "
+        "99.3 % of the held-out targets with every rule held in 99.2 % of them, against 100 % and 98.5 % for "
+        "'reached' (models/policies/jaco2_reach/eval)")
     refine: bool = Field(
         True, description="finish a rollout that ends with a human rule broken with the rule planner "
         "(rollout.refine: a human-like pose within the steps left, reached along a straight joint-space line; the waypoints' "
