@@ -130,11 +130,7 @@ class RolloutResult:
     final_error_m: float
     collision: bool
     success: bool
-    policy_steps: int = -1  # -1: all of them (set by rollout)
-
-    def __post_init__(self) -> None:
-        if self.policy_steps < 0:
-            object.__setattr__(self, "policy_steps", self.steps)
+    policy_steps: int
 
     @property
     def refined_steps(self) -> int:
