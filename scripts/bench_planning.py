@@ -3,12 +3,15 @@
 Goal (issue 6): ≤ 1 ms per 20-waypoint trajectory at the 99th percentile. Measured in one process
 on the same seeded waypoint sets (random walks of ≤ 0.15 rad per step per joint, like the reach
 policy's, every third starting in motion):
-(a) `TrajectoryPlanner.plan` — validation, pass-through spline, 20 Ruckig sections, 100 Hz sampling;
+(a) `TrajectoryPlanner.plan` — validation, the spline with the interior sections kept within the limits,
+    Ruckig for the first and last section, 100 Hz sampling (the default, sections="spline");
+(a') the same with every section a Ruckig problem (sections="ruckig": the design before, and the
+    planner's fallback), interleaved case by case with (a) so both see the same machine;
 (b) TOPP-RA (toppra 0.6, the alternative the issue names) on the same waypoints: a cubic spline path,
     joint velocity + acceleration constraints, parametrize and sample at 100 Hz;
 (c) one Ruckig state-to-state solve of 6 joints (ANCHORS.md: ≈ 20 µs for 7 joints) for scale.
 The machine is shared, so wall times are noisy; CPU (thread) time is printed beside them.
-Run: .venv/bin/python scripts/bench_planning.py [--cases 300] [--toppra-cases 40]
+Run: .venv/bin/python scripts/bench_planning.py [--cases 300] [--repeats 1] [--toppra-cases 40]
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 import ruckig
 
 from services.trajectory_planning.limits import jaco2_limits
-from services.trajectory_planning.planner import TrajectoryPlanner
+from services.trajectory_planning.planner import PlannerSettings, TrajectoryPlanner
 
 CONTINUOUS = np.array([True, False, False, True, True, True])
 
@@ -75,38 +78,51 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=300, help="waypoint sets for the planner and Ruckig (default 300)")
     parser.add_argument("--toppra-cases", type=int, default=40, help="of those, how many TOPP-RA times (default 40)")
+    parser.add_argument("--repeats", type=int, default=1, help="plan every set this many times (default 1)")
     args = parser.parse_args(argv)
     limits = jaco2_limits()
-    planner = TrajectoryPlanner(limits)
+    planners = {"spline": TrajectoryPlanner(limits), "ruckig": TrajectoryPlanner(limits, PlannerSettings(sections="ruckig"))}
     cases = [waypoint_case(seed, limits) for seed in range(args.cases)]
-    for w, q0, v0 in cases[:10]:  # warm-up (imports, allocations)
-        planner.plan(w, q0, v0)
-    ours_wall, ours_cpu, durations = [], [], []
-    for w, q0, v0 in cases:
-        wall, cpu, tr = timed(planner.plan, w, q0, v0)
-        ours_wall.append(wall)
-        ours_cpu.append(cpu)
-        durations.append(tr.duration_s)
+    for planner in planners.values():
+        for w, q0, v0 in cases[:10]:  # warm-up (imports, allocations)
+            planner.plan(w, q0, v0)
+        planner.plans = planner.fallbacks = 0
+    wall = {k: [] for k in planners}
+    cpu = {k: [] for k in planners}
+    durations = {k: [] for k in planners}
+    for _ in range(args.repeats):
+        for w, q0, v0 in cases:
+            for key, planner in planners.items():
+                w_ms, c_ms, tr = timed(planner.plan, w, q0, v0)
+                wall[key].append(w_ms)
+                cpu[key].append(c_ms)
+                durations[key].append(tr.duration_s)
+    ours_wall = wall["spline"]
     top_wall, top_cpu = [], []
     for w, q0, _ in cases[: args.toppra_cases]:
-        wall, cpu, _ = timed(toppra_plan, unwrap(w, q0), q0, limits)
-        top_wall.append(wall)
-        top_cpu.append(cpu)
+        w_ms, c_ms, _ = timed(toppra_plan, unwrap(w, q0), q0, limits)
+        top_wall.append(w_ms)
+        top_cpu.append(c_ms)
     otg, inp, out = ruckig.Ruckig(6, 0.01), ruckig.InputParameter(6), ruckig.Trajectory(6)
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = limits.velocity.tolist(), limits.acceleration.tolist(), limits.jerk.tolist()
     one_wall = []
     for w, q0, _ in cases:
         inp.current_position, inp.target_position = q0.tolist(), unwrap(w, q0)[-1].tolist()
-        wall, _, _ = timed(otg.calculate, inp, out)
-        one_wall.append(wall)
-    print(f"{args.cases} seeded 20-waypoint sets (Jaco2 limits: 36/48 °/s, 1.4 rad/s², 7 rad/s³); "
-          f"trajectory duration median {np.median(durations):.2f} s")
-    print(f"ours (Ruckig per section)  wall ms: {stats(ours_wall)}   CPU ms: {stats(ours_cpu)}")
-    print(f"TOPP-RA ({args.toppra_cases} sets)        wall ms: {stats(top_wall)}   CPU ms: {stats(top_cpu)}")
-    print(f"one Ruckig solve (6 joints) wall ms: {stats(one_wall)}")
+        w_ms, _, _ = timed(otg.calculate, inp, out)
+        one_wall.append(w_ms)
+    spline, full = planners["spline"], planners["ruckig"]
+    print(f"{args.cases} seeded 20-waypoint sets × {args.repeats} (Jaco2 limits: 36/48 °/s, 1.4 rad/s², 7 rad/s³); "
+          f"trajectory duration median {np.median(durations['spline']):.2f} s (Ruckig sections "
+          f"{np.median(durations['ruckig']):.2f} s); {spline.fallbacks} of {spline.plans} plans fell back to Ruckig sections")
+    print(f"ours (spline, Ruckig ends)   wall ms: {stats(wall['spline'])}   CPU ms: {stats(cpu['spline'])}")
+    print(f"ours (Ruckig every section)  wall ms: {stats(wall['ruckig'])}   CPU ms: {stats(cpu['ruckig'])}")
+    print(f"TOPP-RA ({args.toppra_cases} sets)            wall ms: {stats(top_wall)}   CPU ms: {stats(top_cpu)}")
+    print(f"one Ruckig solve (6 joints)  wall ms: {stats(one_wall)}")
     p99 = float(np.percentile(ours_wall, 99))
     print(f"goal p99 ≤ 1 ms per 20-waypoint trajectory: {'met' if p99 <= 1.0 else 'NOT met'} ({p99:.3f} ms wall); "
-          f"TOPP-RA / ours (median wall) = {np.median(top_wall) / np.median(ours_wall):.1f}×")
+          f"spline / Ruckig sections (median wall) = {np.median(ours_wall) / np.median(wall['ruckig']):.2f}×, "
+          f"p99 {p99 / np.percentile(wall['ruckig'], 99):.2f}×; TOPP-RA / ours (median wall) = "
+          f"{np.median(top_wall) / np.median(ours_wall):.1f}×; {full.fallbacks} Ruckig-section fallbacks (expected 0)")
     return 0
 
 

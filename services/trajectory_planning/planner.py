@@ -1,30 +1,42 @@
-"""Time-parameterise Jaco2 waypoints into a jerk-limited trajectory sampled at 100 Hz, with Ruckig per segment.
+"""Time-parameterise Jaco2 waypoints into a jerk-limited trajectory sampled at 100 Hz: a C² spline, Ruckig at its ends.
 
-Why Ruckig, per segment, and not TOPP-RA: the velocity-controlled Kinova joints want a setpoint
-stream whose velocity is the derivative of its position and whose acceleration changes smoothly, so
-the trajectory must be jerk-limited; TOPP-RA (toppra) limits velocity and acceleration only (its
-acceleration is piecewise constant on the path grid) and takes ~35–55 ms (median) for 20 waypoints
-here, against ~1.3–1.5 ms median, ~1.6–1.7 ms p99 CPU for this planner on the shared 2-core
-machine under load (~0.9 ms median when it was quiet; scripts/bench_planning.py, same process, same
-waypoints). Ruckig's community version computes intermediate waypoints only through its cloud API
-(checked: "could not reach cloud API server") — a control host must not depend on that — so each
-waypoint-to-waypoint section is a separate
-state-to-state Ruckig problem, time-synchronised across the six joints, with a duration rounded up
-to whole 10 ms periods so every waypoint falls exactly on a sample.
+Why this and not TOPP-RA: the velocity-controlled Kinova joints want a setpoint stream whose velocity
+is the derivative of its position and whose acceleration changes smoothly, so the trajectory must be
+jerk-limited; TOPP-RA (toppra) limits velocity and acceleration only (its acceleration is piecewise
+constant on the path grid) and takes ~25–50 ms (median) for 20 waypoints here (scripts/bench_planning.py,
+same process, same waypoints). Ruckig's community version computes intermediate waypoints only through
+its cloud API (checked: "could not reach cloud API server") — a control host must not depend on that.
 
-The pass-through states (velocity, acceleration at each waypoint) are hand-written because Ruckig
-needs them and no library supplies them: a clamped C² cubic spline through the waypoints (starting at
-the measured velocity, ending at rest) on section times that are stretched until the spline's
-velocity, acceleration and jerk stay within fractions of the limits; Ruckig then connects those
-states exactly within the full limits. The trajectory's samples are evaluated in numpy from Ruckig's
-constant-jerk phases (faster than one `at_time` call per sample).
+How (sections="spline", the default). A clamped C² cubic spline through the current position and the
+waypoints (starting at the measured velocity, ending at rest) is itself a jerk-limited trajectory: its
+acceleration is continuous and its jerk constant per section. Its section times start at distance /
+speed limit, are rounded up to whole 10 ms periods (so every waypoint falls exactly on a sample) and
+are stretched, each by its own worst ratio (exact maxima of each cubic: speed at an end or at the
+vertex, √acceleration at the ends, ∛jerk), until every interior section is within the full limits
+(`spline_sections`). The first and the last section are replaced by Ruckig: from the measured state
+(which may carry an acceleration the spline ignores, or a speed over a limit that Ruckig brakes) onto
+the spline's state at the first waypoint, and from its state at the second-to-last knot to rest on the
+last waypoint, both time-synchronised across the six joints and rounded up to whole periods. The
+spline and Ruckig's sections join with equal position, velocity and acceleration. Samples that would
+leave a position limit (a spline section bulging past joint 2 or 3's range), a Ruckig failure at an
+end, or stretching that does not converge in `spline_iterations` solves, make the planner fall back to
+sections="ruckig" and count it (`fallbacks`; 0 of the 300 bench sets).
 
-Where the time goes (callgrind, 300 bench cases): the 20 Ruckig solves are ~27 % of a plan and
-reading their phase durations and jerks back into Python ~22 %; both are fixed by the library.
-The rest is numpy on 6×20 arrays, where each call's overhead outweighs its arithmetic, so the code
-counts calls: joint-major (6, K) layouts (reductions over joints run over the outer axis), one
-matrix product for all cubic coefficients, in-place ufuncs, cheap whole-array guards in validation
-that fall back to the row-by-row search only to name an error, and Python floats for 6-vectors.
+sections="ruckig" (the design before, and the fallback): the same spline, with fractions of the limits
+as room, only supplies pass-through states (velocity, acceleration at each waypoint), and every
+waypoint-to-waypoint section is a state-to-state Ruckig problem between them. Ruckig's sections are
+time-optimal given those states, the spline's are not, yet the durations come out the same (median
+11.62 s against 11.63 s on the bench sets) because the spline runs against the full limits while the
+pass-through states keep 20–40 % room. The spline design costs ~39 % fewer instructions per plan
+(callgrind: 4.29 M → 2.61 M): 20 Ruckig solves (~27 % of the old plan) and reading their 120 phase
+profiles back into Python (~22 %) become 2 of each. The pass-through states and the spline are
+hand-written because no library supplies a limit-stretched clamped spline with this sampling.
+
+Both ways evaluate the samples in numpy from constant-jerk phases (faster than one `at_time` call per
+sample). The rest is numpy on 6×20 arrays, where each call's overhead outweighs its arithmetic, so
+the code counts calls: joint-major (6, K) layouts (reductions over joints run over the outer axis),
+in-place ufuncs, cheap whole-array guards in validation that fall back to the row-by-row search only
+to name an error, and Python floats for 6-vectors.
 """
 
 from __future__ import annotations
@@ -53,7 +65,13 @@ class PlannerSettings:
 
     Attributes:
         dt_s: sample (and setpoint) period [s]; 0.01 for Kinova's 100 Hz velocity loop.
-        velocity_fraction: the pass-through spline keeps |velocity| ≤ this × limit (room for Ruckig).
+        sections: "spline" (default): the interior sections are the C² spline itself, kept within
+            the full limits, and Ruckig plans only the first and the last section; "ruckig": every
+            section is a Ruckig problem between the spline's pass-through states (also the fallback
+            when the spline does not fit the limits, see the module docstring).
+        spline_iterations: at most this many stretches of the spline sections towards the full limits.
+        velocity_fraction: in the "ruckig" sections, the pass-through spline keeps |velocity| ≤ this ×
+            limit (room for Ruckig); the fractions do not apply to the spline sections.
         acceleration_fraction: … |acceleration| ≤ this × limit.
         jerk_fraction: … |jerk| ≤ this × limit.
         stretch_iterations: at most this many stretches of the section times towards those bounds.
@@ -64,6 +82,8 @@ class PlannerSettings:
     """
 
     dt_s: float = 0.01
+    sections: str = "spline"
+    spline_iterations: int = 8
     velocity_fraction: float = 0.8
     acceleration_fraction: float = 0.6
     jerk_fraction: float = 1.0
@@ -76,6 +96,8 @@ class PlannerSettings:
         fractions = (self.velocity_fraction, self.acceleration_fraction, self.jerk_fraction)
         if not (self.dt_s > 0 and all(0 < f <= 1 for f in fractions) and self.min_section_s > 0):
             raise ValueError(f"PlannerSettings needs dt_s > 0, fractions in (0, 1], min_section_s > 0; got {self}")
+        if self.sections not in ("spline", "ruckig") or self.spline_iterations < 1:
+            raise ValueError(f"PlannerSettings needs sections 'spline' or 'ruckig' and spline_iterations ≥ 1; got {self}")
 
 
 class Trajectory(NamedTuple):
@@ -116,6 +138,7 @@ def _spline_bounds(limits: KinematicLimits, settings: PlannerSettings) -> tuple[
 # section's mean slope and its end velocities — in one matrix product instead of ~20 small ufuncs.
 _COMBINE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.5, -0.25, -0.25], [6.0, -4.0, -2.0], [-6.0, 2.0, 4.0], [-2.0, 1.0, 1.0]])
 _MAX = np.maximum.reduce
+_MIN = np.minimum.reduce
 
 
 def _spline_knot_velocities(h: np.ndarray, delta: np.ndarray, v: np.ndarray) -> None:
@@ -191,6 +214,92 @@ def pass_through_states(
     return v.T, a.T
 
 
+class SplineSections(NamedTuple):
+    """The clamped C² cubic spline through the knots as constant-jerk sections, joint-major.
+
+    h (n,) section times (whole sample periods); v (6, n + 1) knot velocities; a (6, n) and j (6, n)
+    each section's start acceleration and (constant) jerk: on section i, p(τ) = p_i + v_i·τ + a_i·τ²/2
+    + j_i·τ³/6.
+    """
+
+    h: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+
+
+def spline_sections(points: np.ndarray, v_start: np.ndarray, limits: KinematicLimits, settings: PlannerSettings) -> SplineSections | None:
+    """The spline through `points` from `v_start` to rest, its interior sections within the full limits.
+
+    Section times start at distance / speed limit, are rounded up to whole periods (so the knots fall
+    on samples) and are stretched, each by its worst ratio (speed, √acceleration, ∛jerk, exact maxima
+    of each cubic: velocity at its vertex, acceleration at its ends), until every interior section
+    (all but the first and the last, which Ruckig replaces) is within the limits. The first and last
+    sections are stretched too: their times shape the spline's end conditions. Returns None when that
+    takes more than `settings.spline_iterations` spline solves.
+    """
+    inv_v, inv_a, inv_j = _inverse_limits(limits)
+    dt = settings.dt_s
+    pt = points.T
+    d = pt[:, 1:] - pt[:, :-1]
+    n = d.shape[1]
+    h = np.maximum(_MAX(np.abs(d) * inv_v, axis=0), settings.min_section_s)
+    v = np.empty((6, n + 1))
+    v[:, 0], v[:, -1] = v_start, 0.0
+    delta = np.empty((6, n))
+    vertex = np.zeros((6, n))
+    for _ in range(settings.spline_iterations):
+        h /= dt
+        h -= 1e-9
+        np.ceil(h, out=h)
+        h *= dt
+        np.divide(d, h, out=delta)
+        _spline_knot_velocities(h, delta, v)
+        m0, m1 = v[:, :-1], v[:, 1:]
+        a = np.multiply(delta, 6.0)
+        a -= m1
+        a -= m1
+        a -= 4.0 * m0
+        a /= h  # the start acceleration, 2·c2 = (6δ − 4·m0 − 2·m1) / h
+        j = m0 + m1
+        j -= delta
+        j -= delta
+        j *= 6.0 / (h * h)  # the jerk, 6·c3 = 6(m0 + m1 − 2δ) / h²
+        a_end = j * h
+        a_end += a
+        # |v| peaks at an end, or at the vertex of v(τ) = m0 + a·τ + j·τ²/2 when the acceleration
+        # changes sign on the section (a·a_end < 0, so j ≠ 0), where it is m0 − a²/(2j)
+        inside = np.less(a * a_end, 0.0)
+        np.divide(a * a, -2.0 * j, out=vertex, where=inside)
+        vertex += m0
+        speed = np.maximum(np.abs(m0), np.abs(m1))
+        np.maximum(speed, np.abs(vertex, out=vertex), out=speed)
+        speed *= inv_v
+        accel = np.maximum(np.abs(a), np.abs(a_end))
+        accel *= inv_a
+        np.sqrt(accel, out=accel)
+        np.maximum(speed, accel, out=speed)
+        jerk = np.abs(j)
+        jerk *= inv_j
+        np.maximum(speed, np.cbrt(jerk, out=jerk), out=speed)
+        ratio = _MAX(speed, axis=0)
+        if _MAX(ratio[1:-1]) <= 1.0:
+            return SplineSections(h, v, a, j)
+        vertex[...] = 0.0
+        np.maximum(ratio, 1.0, out=ratio)
+        h = h * ratio
+    return None
+
+
+@lru_cache(maxsize=32)
+def _inverse_limits(limits: KinematicLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """1 / (velocity, acceleration, jerk limits) as read-only (6, 1) columns, cached per limits object."""
+    out = tuple(1.0 / np.asarray(x, dtype=float)[:, None] for x in (limits.velocity, limits.acceleration, limits.jerk))
+    for array in out:
+        array.setflags(write=False)
+    return out
+
+
 _PROFILES = attrgetter("profiles")
 _FIRST = itemgetter(0)
 _T_J = attrgetter("t", "j")
@@ -221,7 +330,11 @@ class TrajectoryPlanner:
         inp.synchronization = ruckig.Synchronization.Time
         inp.duration_discretization = ruckig.DurationDiscretization.Discrete
         self._inp = inp
+        self._lower = np.asarray(inp.min_position)  # the positions samples must stay within (as Ruckig's)
+        self._upper = np.asarray(inp.max_position)
         self._pool: list[ruckig.Trajectory] = []  # one Ruckig trajectory per section, reused
+        self.plans = 0  # trajectories planned (holds included)
+        self.fallbacks = 0  # of them, planned with Ruckig sections throughout although sections="spline"
 
     def plan(
         self,
@@ -246,8 +359,16 @@ class TrajectoryPlanner:
         a0 = np.zeros(6) if current_acceleration is None else np.asarray(current_acceleration, dtype=float).reshape(6)
         path, step = validated_path(waypoints, q0, self.limits, self.validation)
         points, knot_of = self._merge_duplicates(path, step, v0)
+        self.plans += 1
         if len(points) == 1:
             return self._hold(q0, len(path) - 1)
+        if self.settings.sections == "spline" and len(points) > 3:
+            spline = spline_sections(points, v0, self.limits, self.settings)
+            if spline is not None:
+                trajectory = self._spline_plan(points, spline, a0, knot_of)
+                if trajectory is not None:
+                    return trajectory
+            self.fallbacks += 1
         v, a = pass_through_states(points, v0, self.limits, self.settings)
         a[0] = a0
         sections, v, a = self._sections(points, v, a)
@@ -301,28 +422,71 @@ class TrajectoryPlanner:
         return (sections, np.array(vl), np.array(al)) if changed else (sections, v, a)
 
     def _sample(self, sections: list, points: np.ndarray, v: np.ndarray, a: np.ndarray, knot_of: np.ndarray) -> Trajectory:
-        """Evaluate the sections' constant-jerk phases on the sample grid (vectorised over joints and samples).
+        """Every section a Ruckig section: sample their phases."""
+        starts = np.empty(len(sections) + 1)
+        starts[0] = 0.0
+        np.add.accumulate(np.fromiter(map(_DURATION, sections), np.float64, len(sections)), out=starts[1:])
+        table = self._ruckig_table(sections, points[:-1].T, v[:-1].T, a[:-1].T, starts[:-1])
+        return self._evaluate(table, starts, points[-1], knot_of)
+
+    def _spline_plan(self, points: np.ndarray, spline: SplineSections, a0: np.ndarray, knot_of: np.ndarray) -> Trajectory | None:
+        """Ruckig from the current state onto the spline's second knot, the spline's interior sections, and
+        Ruckig from its last knot to rest; None when Ruckig fails on an end or a sample leaves the position
+        limits (the caller then plans every section with Ruckig)."""
+        v, acc = spline.v, spline.a
+        pool = self._pool
+        while len(pool) < 2:
+            pool.append(ruckig.Trajectory(6))
+        inp, rest = self._inp, [0.0] * 6
+        ends = ((points[0], v[:, 0], a0, points[1], v[:, 1], acc[:, 1]),
+                (points[-2], v[:, -2], acc[:, -1], points[-1], rest, rest))
+        for k, (p0, v0, a0_, p1, v1, a1) in enumerate(ends):
+            inp.current_position, inp.current_velocity, inp.current_acceleration = p0.tolist(), v0.tolist(), a0_.tolist()
+            inp.target_position, inp.target_velocity = p1.tolist(), v1 if v1 is rest else v1.tolist()
+            inp.target_acceleration = a1 if a1 is rest else a1.tolist()
+            if int(self._otg.calculate(inp, pool[k])) not in _RUCKIG_OK:
+                return None
+        first, last = pool[0], pool[1]
+        n = len(points) - 1
+        knots = np.empty(n + 1)  # the time each knot is passed
+        knots[0] = 0.0
+        knots[1] = first.duration
+        np.add.accumulate(spline.h[1:-1], out=knots[2:-1])
+        knots[2:-1] += knots[1]
+        knots[-1] = knots[-2] + last.duration
+        a_start = np.empty((6, 2))
+        a_start[:, 0], a_start[:, 1] = a0, acc[:, -1]
+        ruckig_table = self._ruckig_table([first, last], points[[0, -2]].T, v[:, [0, -2]], a_start, knots[[0, -2]])
+        spline_table = np.empty((5, 6, n - 2))  # one constant-jerk phase per interior section
+        spline_table[0] = knots[1:-2]
+        spline_table[1] = points[1:-2].T
+        spline_table[2] = v[:, 1:-2]
+        spline_table[3] = acc[:, 1:-1]
+        spline_table[4] = spline.j[:, 1:-1]
+        table = np.concatenate([ruckig_table[:, :, :9], spline_table, ruckig_table[:, :, 9:]], axis=2)
+        trajectory = self._evaluate(table, knots, points[-1], knot_of)
+        q = trajectory.positions.T  # joint-major, contiguous
+        if not (np.less_equal(self._lower, _MIN(q, axis=1)).all() and np.less_equal(_MAX(q, axis=1), self._upper).all()):
+            return None
+        return trajectory
+
+    def _ruckig_table(self, sections: list, p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """(5, 6, 2 + 7·m) [start, p, v, a, j] per joint and phase, in time order, of m Ruckig sections that
+        start at `starts` (m,) from the states p0, v0, a0 (6, m); the first two phases are the first
+        section's brake (zero-length unless Ruckig brakes).
 
         Only the phase durations and jerks are read from Ruckig (iterated in C into one array); the
         state at each phase start is integrated from the section's start state (reading every
         profile array costs 3× more), phase-major so numpy's cumulative sums run over the outer axis.
-        Per joint, a table of [2 brake phases, then n×7 phases] in time order is repeated onto the
-        samples each phase covers (one np.repeat: samples are uniform, so the phase of each sample
-        follows from the first sample at or after each phase start), and the cubic is evaluated in
-        place into one (3, 6, samples) block.
         """
-        dt, n = self.settings.dt_s, len(sections)
+        n = len(sections)
         profiles = list(map(_FIRST, map(_PROFILES, sections)))
         tj = np.fromiter(chain.from_iterable(chain.from_iterable(map(_T_J, chain.from_iterable(profiles)))), np.float64, n * 84)
         tj = np.ascontiguousarray(tj.reshape(n, 6, 2, 7).transpose(2, 3, 1, 0))  # (t or j, phase, joint, section)
         t, jk = tj[0], tj[1]
-        starts = np.empty(n + 1)
-        starts[0] = 0.0
-        np.add.accumulate(np.fromiter(map(_DURATION, sections), np.float64, n), out=starts[1:])
         width = 2 + 7 * n
         table = np.empty((5, 6, width))  # start, p, v, a, j per joint and phase, in time order
         table[:, :, :2] = 0.0  # the brake phases, unless Ruckig brakes
-        p0, v0, a0 = points[:-1].T, v[:-1].T, a[:-1].T  # (6, n): each section's start state
         lead = None
         brakes = list(map(_BRAKE_DURATION, profiles[0]))
         if max(brakes) > 0.0:  # the measured state exceeds a limit: Ruckig brakes first
@@ -352,10 +516,21 @@ class TrajectoryPlanner:
         offset -= t
         if lead is not None:
             offset[:, :, 0] += lead
-        offset += starts[:-1]
+        offset += starts
         phase[4] = jk
         table[:, :, 2:].reshape(5, 6, n, 7)[...] = phase.transpose(0, 2, 3, 1)
-        n_samples = int(round(float(starts[-1]) / dt)) + 1
+        return table
+
+    def _evaluate(self, table: np.ndarray, knots: np.ndarray, end: np.ndarray, knot_of: np.ndarray) -> Trajectory:
+        """Sample a phase table (5, 6, W) on the 100 Hz grid up to knots[-1], vectorised over joints and samples.
+
+        Per joint, the table's rows are repeated onto the samples each phase covers (one np.repeat:
+        samples are uniform, so the phase of each sample follows from the first sample at or after each
+        phase start), and the cubic is evaluated in place into one (3, 6, samples) block.
+        """
+        dt = self.settings.dt_s
+        width = table.shape[2]
+        n_samples = int(round(float(knots[-1]) / dt)) + 1
         times = np.arange(n_samples, dtype=np.float64) * dt
         first = np.ceil(table[0] / dt - 1e-9)  # phase starts are ≥ 0: no lower clip needed
         np.minimum(first, n_samples, out=first)
@@ -380,8 +555,8 @@ class TrajectoryPlanner:
         term *= tau
         np.add(pp, term, out=out[0])
         positions, velocities, accelerations = out[0].T, out[1].T, out[2].T
-        positions[-1], velocities[-1], accelerations[-1] = points[-1], 0.0, 0.0
-        knot_sample = np.rint(starts / dt).astype(np.int64)
+        positions[-1], velocities[-1], accelerations[-1] = end, 0.0, 0.0
+        knot_sample = np.rint(knots / dt).astype(np.int64)
         return Trajectory(times, positions, velocities, accelerations, knot_sample[knot_of], dt)
 
 

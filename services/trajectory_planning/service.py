@@ -2,11 +2,12 @@
 
 Each accepted ``jaco2/waypoints`` is timed from the arm's measured state (or, when a motion is in
 progress, from the setpoint being streamed, so the command stays continuous) by `planner.py`:
-one Ruckig state-to-state problem per waypoint section, within the Jaco2 speed limits and the
-chosen acceleration/jerk limits. Ruckig rather than TOPP-RA because Kinova's velocity loop wants
-jerk-limited setpoints whose velocity is the derivative of their position, which TOPP-RA's
-piecewise-constant acceleration does not give, and because it times 20 waypoints in ~1–1.5 ms
-against TOPP-RA's ~35–55 ms (planner.py, scripts/bench_planning.py). The sampled trajectory is published on
+a C² spline through the waypoints stretched into the Jaco2 speed limits and the chosen
+acceleration/jerk limits, with Ruckig state-to-state problems for its first and last section (and
+for every section when the spline does not fit: counted in health as ``planner_fallbacks``). Not
+TOPP-RA, because Kinova's velocity loop wants jerk-limited setpoints whose velocity is the derivative
+of their position, which TOPP-RA's piecewise-constant acceleration does not give, and because this
+times 20 waypoints ~40× faster (planner.py, scripts/bench_planning.py). The sampled trajectory is published on
 ``jaco2/trajectory`` and streamed on ``jaco2/command`` every 10 ms (positions and velocities of
 the same sample); after the last sample the final setpoint is held until the measured arm is at
 rest, then the end-effector error is measured by forward kinematics of the measured joints.
@@ -74,6 +75,7 @@ class TrajectoryPlanning:
         self._goals: dict[str, tuple[dict[str, bool], float]] = {}  # goal id -> (its rules, origin stamp [s])
         self._reasons: Counter[str] = Counter()
         node.detail["rejected_waypoints"] = {}
+        node.detail["planner_fallbacks"] = 0  # plans made with Ruckig sections throughout (the spline did not fit)
         node.detail["active_goal"] = None
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -107,6 +109,7 @@ class TrajectoryPlanning:
             waypoints = in_joint_order(message.names, message.matrix())
             start, how, continuing = self._start_state()
             trajectory = self.planner.plan(waypoints, start.positions, start.velocities)
+            self.node.detail["planner_fallbacks"] = self.planner.fallbacks
         except WaypointError as exc:
             self.node.reject(self.waypoints_key, f"goal {message.goal_id}: {exc}")
             self._rejected(message.goal_id, exc.reason, str(exc), origin)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -18,9 +19,10 @@ DT = 0.01
 TOL = 1e-9
 
 
-@pytest.fixture(scope="module")
-def planner() -> TrajectoryPlanner:
-    return TrajectoryPlanner(SPEC_LIMITS)
+@pytest.fixture(scope="module", params=["spline", "ruckig"])
+def planner(request) -> TrajectoryPlanner:
+    """Both ways of timing the sections: spline interior with Ruckig ends (default), Ruckig throughout."""
+    return TrajectoryPlanner(SPEC_LIMITS, PlannerSettings(sections=request.param))
 
 
 @pytest.fixture(scope="module")
@@ -236,12 +238,49 @@ def test_planner_refuses_bad_waypoints_with_a_typed_reason(planner):
 
 
 def test_slower_settings_give_longer_but_still_valid_trajectories():
-    """Halving the spline's speed fraction makes the same reach last longer and still hit every waypoint."""
+    """Halving the pass-through spline's speed fraction (Ruckig sections) makes the same reach last longer
+    and still hit every waypoint; with the spline sections, limits slowed by 2 in time (speed / 2,
+    acceleration / 4, jerk / 8) make it last about twice as long."""
     waypoints, q0, _ = random_case(11)
-    fast = plan_trajectory(waypoints, q0, limits=SPEC_LIMITS)
-    slow = plan_trajectory(waypoints, q0, limits=SPEC_LIMITS, settings=PlannerSettings(velocity_fraction=0.4))
+    fast = plan_trajectory(waypoints, q0, limits=SPEC_LIMITS, settings=PlannerSettings(sections="ruckig"))
+    slow = plan_trajectory(waypoints, q0, limits=SPEC_LIMITS, settings=PlannerSettings(sections="ruckig", velocity_fraction=0.4))
     assert slow.duration_s > fast.duration_s
     assert wrap_error(slow.positions[slow.waypoint_index], waypoints).max() < 1e-7
+    half = dataclasses.replace(SPEC_LIMITS, velocity=SPEC_LIMITS.velocity / 2, acceleration=SPEC_LIMITS.acceleration / 4,
+                               jerk=SPEC_LIMITS.jerk / 8)
+    spline = plan_trajectory(waypoints, q0, limits=SPEC_LIMITS)
+    slow_spline = plan_trajectory(waypoints, q0, limits=half)
+    assert 1.8 * spline.duration_s < slow_spline.duration_s < 2.2 * spline.duration_s
+    assert np.all(np.abs(slow_spline.velocities) <= half.velocity + TOL)
+    assert wrap_error(slow_spline.positions[slow_spline.waypoint_index], waypoints).max() < 1e-7
+
+
+def test_spline_sections_plan_nearly_every_set_and_take_no_longer_than_ruckig_sections():
+    """The default (spline interior, Ruckig ends) serves ≥ 98 % of the seeded sets without falling back to
+    Ruckig throughout, and its trajectories last at most 2 % longer (median) than Ruckig's
+    time-optimal sections between the fractional pass-through states."""
+    spline, ruckig_only = TrajectoryPlanner(SPEC_LIMITS), TrajectoryPlanner(SPEC_LIMITS, PlannerSettings(sections="ruckig"))
+    ratios = []
+    for seed in SEEDS:
+        case = random_case(seed)
+        ratios.append(spline.plan(*case).duration_s / ruckig_only.plan(*case).duration_s)
+    assert spline.plans == len(SEEDS) and spline.fallbacks <= 0.02 * len(SEEDS)
+    assert ruckig_only.fallbacks == 0
+    assert np.median(ratios) <= 1.02
+
+
+def test_a_spline_section_that_would_cross_a_position_limit_falls_back_to_ruckig_sections():
+    """Joint 2 dropping fast onto 47.1° and creeping on beside its 47° limit: the spline through those
+    waypoints (within every other limit) dips to 46.93°, so the plan is made with Ruckig sections,
+    which stay within the limit, and counted."""
+    planner = TrajectoryPlanner(SPEC_LIMITS)
+    q0 = np.array([1.0, 52.0 * DEG, 3.0, 1.0, 1.0, 1.0])
+    waypoints = np.tile(q0, (8, 1))
+    waypoints[:, 1] = np.array([56.0, 47.1, 47.3, 47.3, 56.0, 47.1, 47.3, 50.0]) * DEG
+    tr = planner.plan(waypoints, q0)
+    assert planner.fallbacks == 1
+    assert tr.positions[:, 1].min() >= 47 * DEG - 1e-9
+    assert np.all(np.abs(tr.positions[tr.waypoint_index] - waypoints) < 1e-7)
 
 
 def test_trajectory_planning_core_imports_no_torch():

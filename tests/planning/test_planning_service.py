@@ -131,9 +131,10 @@ def test_the_service_module_imports_no_torch():
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
 
 
-def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_reach_measured(service, arm, pub, watch):
+def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_reach_measured(service, arm, pub, watch, bus):
     """planned → executing → succeeded; the trajectory starts at the arm, passes every waypoint within the
-    speed limits; setpoints come every 10 ms, each a trajectory sample, with velocity = d position / dt."""
+    speed limits (timed by the spline, no fallback in health); setpoints come every 10 ms, each a trajectory
+    sample, with velocity = d position / dt."""
     start = arm.positions.copy()
     waypoints = walk(start, 10, seed=1)
     goal_id, _ = send(pub, waypoints)
@@ -153,6 +154,7 @@ def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_r
     # loaded machine); 0.1 mm is still 100x inside the goal's 1 cm tolerance
     assert done.error_m < 1e-4 and done.rules == {"all_hold": True}
     assert times[-1] <= done.duration_s <= times[-1] + 0.5
+    assert service.health(bus)["detail"]["planner_fallbacks"] == 0
 
     commands = watch.commands()
     assert len(commands) >= 0.9 * len(times)
