@@ -28,7 +28,7 @@ waypoint-to-waypoint section is a state-to-state Ruckig problem between them. Ru
 time-optimal given those states, the spline's are not, yet the durations come out the same (median
 11.62 s against 11.63 s on the bench sets) because the spline runs against the full limits while the
 pass-through states keep 20–40 % room. The spline design costs ~39 % fewer instructions per plan
-(callgrind: 4.29 M → 2.61 M): 20 Ruckig solves (~27 % of the old plan) and reading their 120 phase
+(callgrind, OPENBLAS_NUM_THREADS=1: 4.29 M → 2.48 M): 20 Ruckig solves (~27 % of the old plan) and reading their 120 phase
 profiles back into Python (~22 %) become 2 of each. The pass-through states and the spline are
 hand-written because no library supplies a limit-stretched clamped spline with this sampling.
 
@@ -246,49 +246,46 @@ def spline_sections(points: np.ndarray, v_start: np.ndarray, limits: KinematicLi
     h = np.maximum(_MAX(np.abs(d) * inv_v, axis=0), settings.min_section_s)
     v = np.empty((6, n + 1))
     v[:, 0], v[:, -1] = v_start, 0.0
-    delta = np.empty((6, n))
-    vertex = np.zeros((6, n))
+    x = np.empty((3, 6, n))  # δ, m0, m1 per joint and section
+    speed = np.empty((3, 6, n))  # |m0|, |m1|, |v at the vertex| per joint and section
     for _ in range(settings.spline_iterations):
-        h /= dt
+        h *= 1.0 / dt
         h -= 1e-9
         np.ceil(h, out=h)
         h *= dt
-        np.divide(d, h, out=delta)
-        _spline_knot_velocities(h, delta, v)
-        m0, m1 = v[:, :-1], v[:, 1:]
-        a = np.multiply(delta, 6.0)
-        a -= m1
-        a -= m1
-        a -= 4.0 * m0
-        a /= h  # the start acceleration, 2·c2 = (6δ − 4·m0 − 2·m1) / h
-        j = m0 + m1
-        j -= delta
-        j -= delta
-        j *= 6.0 / (h * h)  # the jerk, 6·c3 = 6(m0 + m1 − 2δ) / h²
-        a_end = j * h
-        a_end += a
+        np.divide(d, h, out=x[0])
+        _spline_knot_velocities(h, x[0], v)
+        x[1], x[2] = v[:, :-1], v[:, 1:]
+        # a·h, a_end·h, j·h² of each cubic (start and end acceleration, jerk) in one matrix product
+        y = np.matmul(_SPLINE_COMBINE, x.reshape(3, -1)).reshape(3, 6, n)
+        y[:2] /= h
+        y[2] /= h * h
+        a, a_end, j = y
         # |v| peaks at an end, or at the vertex of v(τ) = m0 + a·τ + j·τ²/2 when the acceleration
         # changes sign on the section (a·a_end < 0, so j ≠ 0), where it is m0 − a²/(2j)
-        inside = np.less(a * a_end, 0.0)
-        np.divide(a * a, -2.0 * j, out=vertex, where=inside)
-        vertex += m0
-        speed = np.maximum(np.abs(m0), np.abs(m1))
-        np.maximum(speed, np.abs(vertex, out=vertex), out=speed)
+        np.abs(x[1:], out=speed[:2])
+        vertex = speed[2]
+        vertex[...] = 0.0
+        np.divide(a * a, -2.0 * j, out=vertex, where=np.less(a * a_end, 0.0))
+        vertex += x[1]
+        np.abs(vertex, out=vertex)
         speed *= inv_v
-        accel = np.maximum(np.abs(a), np.abs(a_end))
+        ratio = _MAX(speed.reshape(18, n), axis=0)
+        accel = np.abs(y[:2])
         accel *= inv_a
-        np.sqrt(accel, out=accel)
-        np.maximum(speed, accel, out=speed)
+        np.maximum(ratio, np.sqrt(_MAX(accel.reshape(12, n), axis=0)), out=ratio)
         jerk = np.abs(j)
         jerk *= inv_j
-        np.maximum(speed, np.cbrt(jerk, out=jerk), out=speed)
-        ratio = _MAX(speed, axis=0)
+        np.maximum(ratio, np.cbrt(_MAX(jerk, axis=0)), out=ratio)
         if _MAX(ratio[1:-1]) <= 1.0:
             return SplineSections(h, v, a, j)
-        vertex[...] = 0.0
         np.maximum(ratio, 1.0, out=ratio)
         h = h * ratio
     return None
+
+
+# Rows: a·h, a_end·h, j·h² of a section's cubic from (δ, m0, m1): 6δ − 4m0 − 2m1, −6δ + 2m0 + 4m1, 6(m0 + m1 − 2δ).
+_SPLINE_COMBINE = np.array([[6.0, -4.0, -2.0], [-6.0, 2.0, 4.0], [-12.0, 6.0, 6.0]])
 
 
 @lru_cache(maxsize=32)
