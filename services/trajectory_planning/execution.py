@@ -20,11 +20,13 @@ from shared.robots.jaco2 import Jaco2Kinematics
 
 
 class MeasuredState(NamedTuple):
-    """A joint state of the arm as received: when [s, monotonic clock], positions [rad], velocities [rad/s]."""
+    """A joint state of the arm as received: when [s, monotonic clock], positions [rad], velocities [rad/s];
+    accelerations [rad/s²] only where known (a setpoint in progress; Kinova does not report them)."""
 
     received_s: float
     positions: np.ndarray
     velocities: np.ndarray
+    accelerations: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

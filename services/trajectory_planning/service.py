@@ -108,7 +108,7 @@ class TrajectoryPlanning:
         try:
             waypoints = in_joint_order(message.names, message.matrix())
             start, how, continuing = self._start_state()
-            trajectory = self.planner.plan(waypoints, start.positions, start.velocities)
+            trajectory = self.planner.plan(waypoints, start.positions, start.velocities, start.accelerations)
             self.node.detail["planner_fallbacks"] = self.planner.fallbacks
         except WaypointError as exc:
             self.node.reject(self.waypoints_key, f"goal {message.goal_id}: {exc}")
@@ -144,7 +144,8 @@ class TrajectoryPlanning:
             active, state = self._active, self._state
         if active is not None and not active.done and active.last is not None:
             sp = active.last
-            return MeasuredState(time.monotonic(), sp.position, sp.velocity), f"the setpoint of goal {active.goal_id} in progress", True
+            return (MeasuredState(time.monotonic(), sp.position, sp.velocity, sp.acceleration),
+                    f"the setpoint of goal {active.goal_id} in progress", True)
         if state is None:
             raise WaypointError("state", "no jaco2/state received yet; is simulation-jaco2 (or the arm) running?")
         age = time.monotonic() - state.received_s

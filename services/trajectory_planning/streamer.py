@@ -12,13 +12,16 @@ from services.trajectory_planning.planner import Trajectory
 
 
 class Setpoint(NamedTuple):
-    """One command: joint positions [rad] and velocities [rad/s] for joint_1..joint_6."""
+    """One command: joint positions [rad] and velocities [rad/s] for joint_1..joint_6, and the
+    trajectory's acceleration there [rad/s²] (not sent: a plan that takes over from this setpoint
+    starts with it, so the acceleration stays continuous and the jerk limited)."""
 
     index: int
     time_s: float
     position: np.ndarray
     velocity: np.ndarray
     finished: bool
+    acceleration: np.ndarray
 
 
 def setpoint_at(trajectory: Trajectory, elapsed_s: float) -> Setpoint:
@@ -34,7 +37,8 @@ def setpoint_at(trajectory: Trajectory, elapsed_s: float) -> Setpoint:
     index = min(max(int(math.floor(elapsed_s / trajectory.dt_s + 1e-9)), 0), last)
     finished = index == last
     velocity = np.zeros(6) if finished else trajectory.velocities[index]
-    return Setpoint(index, float(trajectory.times_s[index]), trajectory.positions[index], velocity, finished)
+    acceleration = np.zeros(6) if finished else trajectory.accelerations[index]
+    return Setpoint(index, float(trajectory.times_s[index]), trajectory.positions[index], velocity, finished, acceleration)
 
 
 class SetpointStreamer:

@@ -245,8 +245,9 @@ def test_garbage_wrong_schema_and_nan_waypoints_are_rejected_and_the_service_kee
 
 
 def test_a_new_goal_preempts_the_motion_and_continues_from_its_setpoint(service, arm, pub, watch):
-    """Goal B during goal A: A 'failed' (preempted), B's trajectory starts at A's setpoint in progress, moving,
-    and the setpoint stream goes on from it without a repeated or skipped sample."""
+    """Goal B during goal A: A 'failed' (preempted), B's trajectory starts at A's setpoint in progress, moving
+    and accelerating, with A's acceleration there (the finite-difference jerk across the switch stays
+    within the limit), and the setpoint stream goes on from it without a repeated or skipped sample."""
     waypoints = walk(arm.positions.copy(), 12, seed=6)
     a, _ = send(pub, waypoints)
     watch.until(a, ("executing",))
@@ -264,6 +265,10 @@ def test_a_new_goal_preempts_the_motion_and_continues_from_its_setpoint(service,
     np.testing.assert_allclose(qb0, qa[k], atol=1e-9)
     np.testing.assert_allclose(vb0, va[k], atol=1e-9)
     assert 0 < k < len(qa) - 1 and np.abs(vb0).max() > 0.01
+    vb1 = matrix(tr_b.velocities)[1]
+    assert np.abs(va[k + 1] - va[k]).max() / DT > 0.1  # A is accelerating there: the check below can fail
+    jerk = (vb1 - 2 * vb0 + va[k - 1]) / DT**2
+    assert np.all(np.abs(jerk) <= SPEC_LIMITS.jerk * (1 + 1e-6) + 1e-3), jerk
     # On the wire: A's last setpoint is B's first sample, and the next setpoint is B's second (no repeat, no jump).
     sent = np.array([c.positions for c in watch.commands()])
     qb1 = matrix(tr_b.positions)[1]
