@@ -30,7 +30,10 @@ polygon [m] (negative: outside) and the QP model's, outside walking (a ZMP gait 
 outside the stance foot on purpose). Attribution lines: the QP run's frames grouped by the mapper's
 phase and the robot's activity (imitating: balancer phase double/single; transition: shift, lift,
 flatten, lower; walking), each with mapping only, Theta_S and the robot. "qp" (json only): Theta_S posed in the QP model's torso
-orientation, to split the loss between the QP and the servos. QP p50/p99: solve time per control period
+orientation, to split the loss between the QP and the servos. Stance lines (json: stance_gap): per mapper
+phase, the median (and p90) gap between the stance the mapped leg targets imply (the left foot relative
+to the right, BalanceController.target_stance: dx, dy in the right sole's level frame, dyaw) and the
+robot's in physics, raw and clamped to one step's limits (what a step could close). QP p50/p99: solve time per control period
 [ms] (noisy: the machine is shared).
 """
 
@@ -48,12 +51,14 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState  # noqa: E402
 from services.balance_control.footsteps import WalkCommand  # noqa: E402
 from services.balance_control.qp import QpSettings  # noqa: E402
 from services.balance_control.support import support_sides  # noqa: E402
+from services.balance_control.transitions import flat  # noqa: E402
 from services.capture_replay.noise import NoiseSettings, apply_noise  # noqa: E402
 from services.capture_replay.readers import read_recording  # noqa: E402
 from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
@@ -193,7 +198,30 @@ def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> d
         q = to_camera(skel.pose(stable, base_wxyz=ctrl.qp.data.qpos[3:7].copy()))
         st = similarity(human, q)
         out.update(qp_wbf=float(st.wbf), qp_llf=float(st.llf), robot_phase=ctrl.machine.phase.value if ctrl.gait is None else "walk")
+        # the feet: the targets' stance (left foot relative to the right, BalanceController.target_stance)
+        # unclamped and within a step's limits, and the robot's in physics
+        out.update(stance_targets=list(ctrl.target_stance("left", clamp=False)), stance_step=list(ctrl.target_stance("left")),
+                   stance_robot=_physical_stance(ctrl, snap))
     return out
+
+
+def _physical_stance(ctrl: BalanceController, snap) -> list[float]:
+    """The robot's left foot relative to its right one in physics (forward kinematics of the measured
+    joints and torso pose): [dx, dy] [m] in the right sole's level frame and dyaw [rad]."""
+    model = ctrl.model
+    data = _FK.setdefault(id(model), mujoco.MjData(model))
+    data.qpos[:3], data.qpos[3:7] = snap.base_position, snap.base_quaternion
+    for name, value in zip(snap.names, snap.positions):
+        data.qpos[model.joint(name).qposadr[0]] = value
+    mujoco.mj_kinematics(model, data)
+    left, right = ctrl.feet.pose(data, "left"), ctrl.feet.pose(data, "right")
+    base = flat(right.rotation)
+    rel = base.T @ (left.position - right.position)
+    turn = base.T @ flat(left.rotation)
+    return [float(rel[0]), float(rel[1]), math.atan2(turn[1, 0], turn[0, 0])]
+
+
+_FK: dict[int, mujoco.MjData] = {}
 
 
 _KEYS = ("wbf", "llf", "map_wbf", "map_llf", "mapup_wbf", "mapup_llf", "qp_wbf", "qp_llf")
@@ -247,6 +275,15 @@ def summarise(res: dict) -> dict:
         act = ACTIVITY.get(f.get("robot_phase"), "bypass")
         out["attribution"].setdefault(f"{f['phase']}/{act}", []).append(f)
     out["attribution"] = {k: _means(v) for k, v in sorted(out["attribution"].items())}
+    out["stance_gap"] = {}
+    for ph in ("D", "S", "W"):
+        fr = [f for f in res["frames"] if f["phase"] == ph and "stance_robot" in f]
+        if fr:
+            rob = np.array([f["stance_robot"] for f in fr])
+            gaps = {k: np.abs(np.array([f[k] for f in fr]) - rob) for k in ("stance_targets", "stance_step")}
+            gaps = {k: np.column_stack([g[:, :2], np.abs(np.arctan2(np.sin(g[:, 2]), np.cos(g[:, 2])))]) for k, g in gaps.items()}
+            out["stance_gap"][ph] = {"n": len(fr), **{k: np.median(g, axis=0).tolist() for k, g in gaps.items()},
+                                     **{f"{k}_p90": np.percentile(g, 90, axis=0).tolist() for k, g in gaps.items()}}
     return out
 
 
@@ -257,6 +294,10 @@ def print_attribution(clip: str, s: dict) -> None:
     for key, a in s["attribution"].items():
         cells = [f"{a[w]:.3f}/{a[l]:.3f}" for w, l in (("map_wbf", "map_llf"), ("mapup_wbf", "mapup_llf"), ("qp_wbf", "qp_llf"), ("wbf", "llf")) if w in a]
         print(f"    {key:<14} n={a['n']:4d}  map {cells[0]} | {cells[1]}  ->  qp {cells[2]}  ->  robot {cells[3]}")
+    for ph, g in s.get("stance_gap", {}).items():
+        t, st = g["stance_targets"], g["stance_step"]
+        print(f"    stance {ph} n={g['n']:4d}: |targets' - robot's| (left foot rel. right) median dx {1e3 * t[0]:.0f} dy {1e3 * t[1]:.0f} mm "
+              f"dyaw {math.degrees(t[2]):.1f} deg; within a step's limits dx {1e3 * st[0]:.0f} dy {1e3 * st[1]:.0f} mm dyaw {math.degrees(st[2]):.1f} deg")
 
 
 def _cell(ph: dict, key: str) -> str:

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from services.balance_control.footsteps import Footstep, WalkCommand
+from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance
 from services.balance_control.gait import Gait, GaitSettings
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, rotation_error
 from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode, support_sides
@@ -95,6 +95,20 @@ class BalanceSettings:
     as far as its balance allows. torso_tilt_walk_max_rad: while walking the gait's torso task
     (torso_weight) turns the torso to the feet's mean heading and this tilt, clipped to +-this [rad]
     (0: upright, the ZMP gait's point-mass model).
+    walk_stop_at_targets: a stopped walk (walk_stop) sets its last foot down where the mapped leg
+    targets put it relative to the foot landed before it (target_stance: the person's stance on the
+    NAO's legs, clamped to the gait's step limits and 1 cm between the soles), not beside it. Measured
+    (scripts/bench_imitation_inprocess.py --tilt on --no-bypass, noise seeds 0, 1, 2, 0 falls, the
+    same mode switches): punch, the only clip whose walks are stopped after a step, double support
+    WBF/LLF +.003-.004/+.006-.007, single and walking within -.001 WBF and +.002-.005 LLF; walk, kick,
+    dance_a unchanged (their walks are stopped before the first step or outlast the clip). Tried and
+    not kept (the same bench): every single -> double landing at the targets' stance (walk double
+    support -.026/-.012 and -.027/-.011 at seeds 0 and 2: the person's stance in the walk clip flips
+    from 17 cm behind to 18 cm ahead within a step, so a foot placed 4 cm ahead is on the wrong side
+    at the next pass start; punch -.014/-.004 at seed 2), the same with the sideways and turn parts
+    only (punch double -.022/-.007, seed 0), and a stance step in double support when the targets'
+    stance stayed off by > 2 cm / 0.1 rad for 0.2 s (seed 0: walk unchanged, its double supports last
+    1-2 frames; punch double -.011/-.005; after 0 s the physical CoM left the feet by 38 mm on walk).
     """
 
     dt_s: float = 0.01
@@ -123,6 +137,7 @@ class BalanceSettings:
     torso_tilt_max_rad: float = 0.6
     torso_tilt_rate: float = 0.2
     torso_tilt_walk_max_rad: float = 0.35
+    walk_stop_at_targets: bool = True
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
     gait: GaitSettings = field(default_factory=GaitSettings)
@@ -427,7 +442,7 @@ class BalanceController:
             return
         self._told_walking = False
         if self.gait is not None:
-            self.gait.stop(self._k)
+            self.gait.stop(self._k, self.target_stance if self.settings.walk_stop_at_targets else None)
         self.pending = None
 
     def _start_walk(self, command: WalkCommand) -> None:
@@ -551,6 +566,29 @@ class BalanceController:
             hc[0] = max(gap / s.polygon_time_s, -cap)
         ineqs.append(Inequality(Gc, hc))
         return eqs, ineqs
+
+    def target_stance(self, side: str, clamp: bool = True) -> Stance:
+        """Where the mapped leg targets put foot ``side`` relative to the other one (the person's stance
+        on the NAO's legs): forward kinematics of the target joints with the torso at the person's
+        tilt (upright without one), the sole site in the other sole's level frame; clamped (default)
+        to a step the NAO can land (footsteps.clamp_stance with the gait's limits)."""
+        d = self._fk
+        d.qpos[:] = 0.0
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, self._tilt_rotation(self.settings.torso_tilt_max_rad).flatten())
+        d.qpos[3:7] = quat
+        d.qpos[self.qp.qadr] = self.targets
+        mujoco.mj_kinematics(self.model, d)
+        foot, ref = self.feet.pose(d, side), self.feet.pose(d, "right" if side == "left" else "left")
+        base = flat(ref.rotation)
+        rel = base.T @ (foot.position - ref.position)
+        turn = base.T @ flat(foot.rotation)
+        stance = Stance(float(rel[0]), float(rel[1]), float(math.atan2(turn[1, 0], turn[0, 0])))
+        if not clamp:
+            return stance
+        offsets = {s: self.feet.sole_offset(s) for s in SIDES}
+        return clamp_stance(stance, side, self.model.geom_size[self.feet.sole[side], :2], offsets,
+                            self.settings.gait.footsteps)
 
     def _measured_heights(self, measured: MeasuredState | None) -> dict[str, float] | None:
         """Each foot's lowest sole corner above ground_z [m] in the measured robot (None without a torso pose)."""

@@ -33,7 +33,8 @@ class FootstepSettings:
     """Attributes: max_step_x_m / max_step_y_m / max_step_yaw_rad: largest change of one foot's
     placement in one step (forward, sideways, turn); stance_width_m: sole-site distance of the feet;
     min_width_m: the swing foot never lands closer than this to the stance foot, sideways;
-    max_command: largest accepted |dx|, |dy| [m] and |dtheta| [rad] of one command.
+    max_command: largest accepted |dx|, |dy| [m] and |dtheta| [rad] of one command;
+    sole_clearance_m: least distance of the soles at a placement off side by side (clamp_stance).
     The swing foot lands at most max_step_x_m / 2 ahead of the stance foot (NAOqi's MaxStepX
     default 0.04 m), the feet at most stance_width_m + max_step_y_m / 2 apart (0.12 m; NAOqi's
     MaxStepY 0.14 m: 0.06 toppled the NAO sideways in physics at 0.7 s per step) and turned by at
@@ -45,6 +46,7 @@ class FootstepSettings:
     stance_width_m: float = 0.1
     min_width_m: float = 0.1
     max_command: tuple[float, float, float] = (1.0, 0.5, math.pi)
+    sole_clearance_m: float = 0.01
 
 
 def wrap(angle: float) -> float:
@@ -130,3 +132,62 @@ def plan_footsteps(
         feet[side] = goal
         steps.append(goal)
     return steps
+
+
+class Stance(NamedTuple):
+    """Where one foot stands relative to the other: forward dx_m and leftward dy_m [m] of its sole
+    site in the other's level sole frame (x forward, z up), and its heading dyaw_rad [rad] relative
+    to the other's."""
+
+    dx_m: float
+    dy_m: float
+    dyaw_rad: float
+
+
+def clamp_stance(
+    stance: Stance, side: str, sole_half: np.ndarray, sole_offset: dict[str, np.ndarray],
+    settings: FootstepSettings = FootstepSettings(),
+) -> Stance:
+    """``stance`` (of foot ``side`` relative to the other) clamped to where a single NAO step may
+    land: at most max_step_x_m / 2 ahead or behind, min_width_m to stance_width_m + max_step_y_m / 2
+    out to the side, turned by at most max_step_yaw_rad / 2 (the gait's limits, FootstepSettings),
+    and with the soles sole_clearance_m apart: a toe turned in is turned back (then moved out) until
+    every corner of the landing sole lies sole_clearance_m beyond the other sole's edge on that side.
+
+    Why hand-written: a separating-line test of two rectangles in the stance foot's frame is a few
+    lines; the line is the other sole's side edge, which suffices for feet side by side.
+
+    Args:
+        sole_half: half length and half width of a sole box [m]; sole_offset: sole-box centre from
+            the sole site per side, in the foot frame [m] (Feet.sole_offset).
+
+    Raises:
+        ModelError: a non-finite stance, an unknown side, or soles too large to clear each other
+            within the lateral limit even side by side.
+    """
+    if side not in ("left", "right"):
+        raise ModelError(f"clamp_stance: side must be 'left' or 'right', got {side!r}")
+    if not all(math.isfinite(x) for x in stance):
+        raise ModelError(f"clamp_stance: non-finite stance {stance}")
+    sign = 1.0 if side == "left" else -1.0
+    other_side = "right" if side == "left" else "left"
+    half = np.asarray(sole_half, dtype=float)[:2]
+    corners = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float) * half
+    # the other sole's side edge toward this foot, plus the clearance (lateral, signed toward this side)
+    edge = sign * float(sole_offset[other_side][1]) + half[1] + settings.sole_clearance_m
+    dx = float(np.clip(stance.dx_m, -settings.max_step_x_m / 2, settings.max_step_x_m / 2))
+    max_lat = settings.stance_width_m + settings.max_step_y_m / 2
+    lateral = float(np.clip(sign * stance.dy_m, settings.min_width_m, max_lat))
+    yaw_max = settings.max_step_yaw_rad / 2
+    yaw0 = float(np.clip(wrap(stance.dyaw_rad), -yaw_max, yaw_max))
+    for scale in np.linspace(1.0, 0.0, 21):
+        yaw = yaw0 * scale
+        c, s = math.cos(yaw), math.sin(yaw)
+        rot = np.array([[c, -s], [s, c]])
+        pts = (corners + np.asarray(sole_offset[side], dtype=float)[:2]) @ rot.T  # about the sole site
+        need = edge - float(np.min(sign * pts[:, 1]))  # lateral the site needs for every corner past the edge
+        lat = max(lateral, need)
+        if lat <= max_lat + 1e-12:
+            return Stance(dx, float(sign * lat), float(yaw))
+    raise ModelError(f"clamp_stance: soles {2 * half} m cannot be {settings.sole_clearance_m} m apart "
+                     f"within {max_lat} m of each other")

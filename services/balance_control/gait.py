@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from services.balance_control.footsteps import Footstep, FootstepSettings, WalkCommand, plan_footsteps, wrap
+from services.balance_control.footsteps import Footstep, FootstepSettings, Stance, WalkCommand, plan_footsteps, wrap
 from services.balance_control.preview import GRAVITY, PreviewSettings, preview_com
 from services.balance_control.support import SIDES, other
 from services.balance_control.transitions import Phase, SwingTarget, TickPlan
@@ -146,10 +147,12 @@ class Gait:
             self.swing_vel[i0:i0 + n_ss] = np.diff(seg, axis=0) / dt_s
         self.length = k
 
-    def stop(self, k: int) -> bool:
+    def stop(self, k: int, landing: Callable[[str], Stance] | None = None) -> bool:
         """Stop the walk early, from period k on (the next period to run): the step in the air (or
         whose swing starts at k) is finished, the steps after it are dropped, and the other foot is
-        set down beside the last one landed (stance width, same yaw); then the end_s shift of the
+        set down beside the last one landed (stance width, same yaw) or, with ``landing``, where
+        landing(side) puts it relative to that foot (BalanceSettings.walk_stop_at_targets: the
+        person's stance from the mapped leg targets, clamped to a step); then the end_s shift of the
         CoM to between the feet. Stopped before the first swing, the CoM goes back between the
         feet. The CoM is re-planned by preview control from its planned state at k (position,
         velocity, acceleration, ZMP error integral), so its reference stays continuous; periods
@@ -177,6 +180,11 @@ class Gait:
             width = self.settings.footsteps.stance_width_m
             beside = Footstep(side, last.x - sign * width * math.sin(last.yaw), last.y + sign * width * math.cos(last.yaw),
                               last.yaw)
+            if landing is not None:  # the targets' stance relative to the foot landed last
+                rel = landing(side)
+                c, sn = math.cos(last.yaw), math.sin(last.yaw)
+                beside = Footstep(side, last.x + c * rel.dx_m - sn * rel.dy_m, last.y + sn * rel.dx_m + c * rel.dy_m,
+                                  wrap(last.yaw + rel.dyaw_rad))
             placed = self._start_feet[side]
             for st in steps:
                 if st.side == side:
