@@ -7,11 +7,13 @@ Publisher (this process) -> zenoh router (its own process) -> subscriber (its ow
               (the transport alone: the baseline);
 * ``mimic`` : a SkeletonFrame built, validated and encoded by shared.bus.Publisher, decoded and
               validated by a shared.bus.Node and handed to the consumer's worker thread (the default
-              delivery: what a service with real work per message sees);
+              delivery: what a service with real work per message sees; the bench's port is a FIFO one,
+              ``latest=False``, so a late consumer shows as latency, not as dropped samples);
 * ``inline``: the same, with the consumer called on zenoh's thread (``subscribe(..., inline=True)``,
               what balance-control and the simulation use for their mailbox inputs).
 
 Prints p50/p99/p99.9 latency and loss per path and rate, and the ratios of medians to raw.
+Where the typed path's time goes per stage: scripts/bench_codec.py.
 Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
 """
 

@@ -38,6 +38,7 @@ from shared.settings import ServiceSettings
 log = logging.getLogger("mimic.bus")
 M = TypeVar("M", bound=Message)
 _REJECTIONS_KEPT = 10
+_FIFO_MAX = 10_000  # items a FIFO (event) input holds for a consumer that is behind
 _STOP = object()
 
 
@@ -88,6 +89,7 @@ class Publisher(Generic[M]):
         self._node = node
         self.key = node.keys.topic(port.topic)
         self.model: type[Message] = port.model
+        self._codec = codec.codec_of(self.model)  # looked up once, not per message
         self._pub = node.session.declare_publisher(
             self.key,
             encoding=zenoh.Encoding(codec.encoding_of(self.model)),
@@ -102,7 +104,7 @@ class Publisher(Generic[M]):
             seq = self._seq
             self._seq += 1
         message = self.model.build(seq=seq, source=self._node.source, origin_stamp_s=origin_stamp_s, **fields)
-        self._pub.put(codec.encode(message))
+        self._pub.put(self._codec.encode(message))
         self._node.count_out(self.key)
         return message
 
@@ -117,9 +119,14 @@ class _Delivery:
     ("an item is waiting"): one futex wake per hand-off (median ~23 µs against ~35 µs for
     ``queue.Queue``'s condition variable in a two-thread test on this machine), and a newer sample
     simply overwrites an unconsumed one.
+
+    The FIFO is a ``queue.SimpleQueue`` (C, one lock, no condition variable: median 14 µs against
+    23-30 µs for ``queue.Queue`` handing one item every 2 ms to a waiting thread, p99 37 against
+    55 µs, on this machine under load), bounded by hand: at ``fifo_max`` waiting items the oldest
+    is dropped and counted.
     """
 
-    def __init__(self, key: str, callback: Callable[[Message], None], latest: bool):
+    def __init__(self, key: str, callback: Callable[[Message], None], latest: bool, fifo_max: int = _FIFO_MAX):
         self.key = key
         self._callback = callback  # reports its own faults (Node._guarded)
         self._latest = latest
@@ -131,22 +138,21 @@ class _Delivery:
             self._item: Any = None
             self._full = False
         else:
-            self._queue: queue.Queue = queue.Queue(maxsize=10_000)
+            self._queue: queue.SimpleQueue = queue.SimpleQueue()
+            self._fifo_max = fifo_max
         self._thread = threading.Thread(target=self._run, name=f"deliver-{key}", daemon=True)
         self._thread.start()
 
     def offer(self, item: Any) -> None:
         if not self._latest:
-            while True:
+            if self._queue.qsize() >= self._fifo_max:  # a FIFO consumer this far behind: the oldest is dropped
                 try:
-                    self._queue.put_nowait(item)
-                    return
-                except queue.Full:  # a FIFO consumer 10 000 behind: the oldest is dropped
-                    try:
-                        self._queue.get_nowait()
-                        self.dropped += 1
-                    except queue.Empty:
-                        pass
+                    self._queue.get_nowait()
+                    self.dropped += 1
+                except queue.Empty:  # the consumer took it meanwhile
+                    pass
+            self._queue.put(item)
+            return
         with self._guard:
             was_full = self._full
             if was_full and self._item is not _STOP:
@@ -176,15 +182,7 @@ class _Delivery:
         if self._latest:
             self.offer(_STOP)
         else:
-            while True:
-                try:
-                    self._queue.put_nowait(_STOP)
-                    break
-                except queue.Full:
-                    try:
-                        self._queue.get_nowait()
-                    except queue.Empty:
-                        pass
+            self._queue.put(_STOP)  # after what is queued (never blocks: the queue itself is unbounded)
         self._thread.join(timeout=2.0)
 
 
@@ -272,7 +270,7 @@ class Node:
         """
         port = self.contract.port(topic)
         key = self.keys.topic(topic)
-        model = port.model
+        model_codec = codec.codec_of(port.model)  # looked up once, not per sample
         if inline:
             deliver = self._guarded(callback)
         else:
@@ -282,7 +280,7 @@ class Node:
 
         def on_sample(sample: zenoh.Sample) -> None:
             try:
-                message = codec.decode(sample.payload.to_bytes(), model)
+                message = model_codec.validate(codec.unpack(sample.payload.to_bytes()))
             except DecodeError as exc:
                 self.reject(key, str(exc))
                 if on_reject is not None:

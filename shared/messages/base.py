@@ -3,27 +3,20 @@
 from __future__ import annotations
 
 import itertools
-import math
 import time
-from typing import Annotated, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field
 
-
-def _finite_all(values: tuple[float, ...]) -> tuple[float, ...]:
-    if all(map(math.isfinite, values)):  # the common case, without a Python frame per element
-        return values
-    for i, v in enumerate(values):
-        if not math.isfinite(v):
-            raise ValueError(f"element {i} is {v}; only finite numbers are accepted")
-    return values
-
-
+#: A finite float. The check runs inside pydantic-core (no Python call per value or per array); the
+#: models' ``allow_inf_nan=False`` says the same for their plain float fields, this makes the array
+#: types below self-contained. A NaN is reported as ``<field>.<index>: Input should be a finite number``.
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 #: A sequence of finite floats; the codec packs it as raw little-endian float64.
-FloatArray = Annotated[tuple[float, ...], AfterValidator(_finite_all)]
+FloatArray = tuple[FiniteFloat, ...]
 #: A 3-vector [x, y, z].
-Vec3 = Annotated[tuple[float, float, float], AfterValidator(_finite_all)]
+Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 
 
 def now_s() -> float:
@@ -74,9 +67,28 @@ class Message(Frozen):
         )
 
     @classmethod
-    def build(cls, *, seq: int = 0, source: str = "", origin_stamp_s: float | None = None, **fields):
-        """Make a message with a fresh header."""
-        return cls(header=cls.make_header(seq=seq, source=source, origin_stamp_s=origin_stamp_s), **fields)
+    def build(cls, *, seq: int = 0, source: str = "", origin_stamp_s: float | None = None, **fields: Any):
+        """Make a message with a fresh header, validated once.
+
+        The header goes in as a map inside the one validation of the whole message (pydantic-core
+        validates it as the nested model): building a ``Header`` first and then the message ran two
+        validations, and the Python-level ``__init__`` of each, for the same result.
+
+        Raises:
+            pydantic.ValidationError: a field (or ``origin_stamp_s``) is invalid.
+        """
+        if "header" in fields:
+            raise TypeError(f"{cls.__name__}.build makes the header itself; pass seq, source and origin_stamp_s instead")
+        stamp = now_s()
+        fields["header"] = {
+            "schema_name": cls.SCHEMA,
+            "version": cls.VERSION,
+            "seq": seq,
+            "stamp_s": stamp,
+            "origin_stamp_s": stamp if origin_stamp_s is None else origin_stamp_s,
+            "source": source,
+        }
+        return cls.__pydantic_validator__.validate_python(fields)
 
 
 def as_matrix(values: tuple[float, ...], columns: int) -> np.ndarray:

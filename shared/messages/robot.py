@@ -23,12 +23,18 @@ def robot_joints(robot: str) -> tuple[str, ...]:
     return tuple(getattr(module, f"{robot.upper()}_JOINTS"))
 
 
+@cache
+def _joint_set(robot: str) -> frozenset[str]:
+    return frozenset(robot_joints(robot))
+
+
 def _check_names(robot: str, names: tuple[str, ...]) -> None:
-    valid = robot_joints(robot)
-    unknown = [n for n in names if n not in valid]
-    if unknown:
+    given = set(names)
+    if not given <= _joint_set(robot):  # one C-level pass; the message lists them in order only when it fails
+        valid = robot_joints(robot)
+        unknown = [n for n in names if n not in valid]
         raise ValueError(f"unknown {robot} joint(s) {unknown}; {robot} joints are: {', '.join(valid)}")
-    if len(set(names)) != len(names):
+    if len(given) != len(names):
         raise ValueError("joint names repeat")
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field
 
 from shared.messages.base import FloatArray, Message
 from shared.skeleton import KINECT_JOINTS, N_JOINTS, HandConfidence, HandState, TrackingState
@@ -13,6 +13,7 @@ from shared.skeleton import KINECT_JOINTS, N_JOINTS, HandConfidence, HandState, 
 TrackingName = Literal["not_tracked", "inferred", "tracked"]
 HandStateName = Literal["unknown", "not_tracked", "open", "closed", "lasso"]
 ConfidenceName = Literal["low", "high"]
+_TRACKING_VALUE = {s.name.lower(): s.value for s in TrackingState}
 
 
 def tracking_name(state: int) -> TrackingName:
@@ -36,28 +37,16 @@ class SkeletonFrame(Message):
     body_id: int = Field(description="the sensor's tracking id of the body")
     frame_index: int = Field(ge=0, description="index of the frame in its recording")
     positions_camera: FloatArray = Field(
+        min_length=3 * N_JOINTS, max_length=3 * N_JOINTS,
         description="25 joints x (x, y, z) in the Kinect camera frame [m] (x to the sensor's left, y up, "
         "z away from it), flattened, in Kinect v2 JointType order: " + ", ".join(KINECT_JOINTS)
     )
-    tracking: tuple[TrackingName, ...] = Field(description="per joint tracking state, same order")
+    tracking: tuple[TrackingName, ...] = Field(
+        min_length=N_JOINTS, max_length=N_JOINTS, description="per joint tracking state, same order")
     hand_left: HandStateName = "unknown"
     hand_left_confidence: ConfidenceName = "low"
     hand_right: HandStateName = "unknown"
     hand_right_confidence: ConfidenceName = "low"
-
-    @field_validator("positions_camera")
-    @classmethod
-    def _75_values(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if len(v) != 3 * N_JOINTS:
-            raise ValueError(f"positions_camera needs {3 * N_JOINTS} values (25 joints x 3), got {len(v)}")
-        return v
-
-    @field_validator("tracking")
-    @classmethod
-    def _25_states(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        if len(v) != N_JOINTS:
-            raise ValueError(f"tracking needs {N_JOINTS} states, got {len(v)}")
-        return v
 
     def positions(self) -> np.ndarray:
         """(25, 3) joint positions in the camera frame [m]."""
@@ -65,8 +54,7 @@ class SkeletonFrame(Message):
 
     def tracking_states(self) -> np.ndarray:
         """(25,) TrackingState values."""
-        lookup = {s.name.lower(): s.value for s in TrackingState}
-        return np.array([lookup[s] for s in self.tracking], dtype=np.int8)
+        return np.array([_TRACKING_VALUE[s] for s in self.tracking], dtype=np.int8)
 
 
 class FootContacts(Message):

@@ -220,3 +220,37 @@ def test_event_ports_are_put_with_block_and_stream_ports_with_drop(router):
     finally:
         node.close()
         s.close()
+
+
+def test_a_fifo_input_delivers_in_order_and_past_its_bound_drops_the_oldest():
+    """The FIFO delivery (event ports) without a router: every item in order while the consumer keeps
+    up; a consumer held back past the bound loses the oldest items (counted), and stop() still
+    delivers what was queued before it."""
+    from shared.bus import _Delivery
+
+    got: list[int] = []
+    gate = threading.Event()
+
+    def consume(item: int) -> None:
+        gate.wait(5)
+        got.append(item)
+
+    delivery = _Delivery("test/fifo", consume, latest=False, fifo_max=5)
+    gate.set()
+    for i in range(3):
+        delivery.offer(i)
+    deadline = time.monotonic() + 5
+    while len(got) < 3 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert got == [0, 1, 2] and delivery.dropped == 0
+    gate.clear()
+    delivery.offer(3)  # taken by the consumer thread, which then waits at the gate
+    deadline = time.monotonic() + 5
+    while delivery._queue.qsize() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    for i in range(4, 12):  # 8 more while it waits: 5 fit, the 3 oldest are dropped
+        delivery.offer(i)
+    assert delivery.dropped == 3
+    gate.set()
+    delivery.stop()
+    assert got == [0, 1, 2, 3, 7, 8, 9, 10, 11]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import msgpack
 import pytest
@@ -133,3 +134,96 @@ def test_joint_waypoints_v3_adds_policy_steps_and_still_reads_v2():
     for bad_steps in (rows, -1):
         with pytest.raises(DecodeError, match="policy_steps"):
             codec.decode(_payload({**obj, "policy_steps": bad_steps}), JointWaypoints)
+
+
+# -- the per-model encoding plans ---------------------------------------------------------------
+
+
+def _generic_bytes(message) -> bytes:
+    """What the codec wrote before it had per-model plans: the generic walk over the dump."""
+    return msgpack.packb(codec._pack_floats(message.model_dump(mode="python")), use_bin_type=True)
+
+
+def _variants():
+    """The samples, plus every float field at the sizes around the packing threshold and optionals unset."""
+    from shared.messages import JointTrajectory, RobotState
+    from shared.robots.jaco2 import JACO2_JOINTS
+    from shared.robots.nao import NAO_JOINTS
+
+    out = list(SAMPLES.values())
+    for n in (1, 3, 4, 5):
+        out.append(JointCommand.build(robot="nao", names=NAO_JOINTS[:n], positions=(0.5,) * n,
+                                      velocities=None if n % 2 else tuple(range(n))))  # ints become floats
+    out.append(RobotState.build(robot="jaco2", sim_time_s=0, names=JACO2_JOINTS, positions=(0.0,) * 6, velocities=(1,) * 6,
+                                support_polygon_world=(), links={"base": {"position": (0, 0, 0), "quaternion": (1, 0, 0, 0)}}))
+    out.append(JointTrajectory.build(goal_id="g", names=JACO2_JOINTS[:1], times_s=(0.0,), positions=(1.0,), velocities=(2.0,)))
+    return out
+
+
+@pytest.mark.parametrize("message", _variants(), ids=lambda m: f"{m.SCHEMA}")
+def test_the_per_model_plan_writes_the_same_bytes_as_the_generic_walk(message):
+    """The wire format did not change: old recordings and other senders' payloads are the same bytes."""
+    payload = codec.encode(message)
+    assert payload == _generic_bytes(message)
+    assert codec.decode(payload, type(message)) == message
+
+
+def test_field_types_the_plan_does_not_know_go_through_the_generic_walk():
+    from typing import ClassVar
+
+    from shared.messages import Message
+
+    class Odd(Message):
+        SCHEMA: ClassVar[str] = "test.Odd"
+        VERSION: ClassVar[int] = 1
+        rows: list[tuple[float, ...]]
+        by_name: dict[str, tuple[float, ...]]
+        mixed: tuple[float, int, float, float]
+        either: float | tuple[float, ...] = 0.0
+        anything: dict[str, object] = {}
+
+    message = Odd.build(rows=[(1.0, 2.0, 3.0, 4.0), (1.0,)], by_name={"a": (0.0,) * 5}, mixed=(1.0, 2, 3.0, 4.0),
+                        either=(1.0, 2.0, 3.0, 4.0), anything={"x": [0.5] * 4, "y": "z"})
+    steps = dict(codec._plan(Odd).steps)
+    assert steps["header"] is codec._plan(type(message.header))
+    assert all(steps[f] is codec._generic for f in ("rows", "mixed", "either", "anything")), steps
+    assert codec.encode(message) == _generic_bytes(message)
+    obj = codec.unpack(codec.encode(message))
+    assert obj["rows"][0] == (1.0, 2.0, 3.0, 4.0) and obj["by_name"]["a"] == (0.0,) * 5 and obj["mixed"] == [1.0, 2, 3.0, 4.0]
+
+
+def test_build_validates_once_and_still_rejects_what_it_did():
+    from pydantic import ValidationError
+
+    frame = SAMPLES["mimic.SkeletonFrame"]
+    fields = frame.model_dump(exclude={"header"})
+    before = time.time()
+    built = SkeletonFrame.build(seq=4, source="t/0", origin_stamp_s=12.5, **fields)
+    assert built.header.seq == 4 and built.header.origin_stamp_s == 12.5 and built.header.source == "t/0"
+    assert (built.header.schema_name, built.header.version) == (SkeletonFrame.SCHEMA, SkeletonFrame.VERSION)
+    assert before <= built.header.stamp_s <= time.time()
+    own = SkeletonFrame.build(**fields).header
+    assert own.origin_stamp_s == own.stamp_s  # no origin given: the message is its own origin
+    with pytest.raises(ValidationError, match="origin_stamp_s"):
+        SkeletonFrame.build(origin_stamp_s=math.nan, **fields)
+    with pytest.raises(ValidationError, match="seq"):
+        SkeletonFrame.build(seq=-1, **fields)
+    with pytest.raises(ValidationError, match=r"positions_camera\.2"):
+        SkeletonFrame.build(**{**fields, "positions_camera": (0.0, 0.0, math.inf) + fields["positions_camera"][3:]})
+    with pytest.raises(ValidationError, match="positions_camera"):
+        SkeletonFrame.build(**{**fields, "positions_camera": fields["positions_camera"][:-1]})
+    with pytest.raises(ValidationError, match="tracking"):
+        SkeletonFrame.build(**{**fields, "tracking": fields["tracking"] + ("tracked",)})
+    with pytest.raises(TypeError, match="makes the header itself"):
+        SkeletonFrame.build(header=frame.header, **fields)
+
+
+def test_a_decode_error_names_the_field_and_shows_the_value():
+    obj = SAMPLES["mimic.JointCommand"].model_dump(mode="python")
+    obj["positions"] = (0.0, math.inf) + obj["positions"][2:]
+    with pytest.raises(DecodeError, match=r"invalid mimic.JointCommand: positions\.1: Input should be a finite number \(got inf\)"):
+        codec.decode(_payload(obj), JointCommand)
+    obj = SAMPLES["mimic.SkeletonFrame"].model_dump(mode="python")
+    obj["tracking"] = ("tracked",) * 24 + ("lost",)
+    with pytest.raises(DecodeError, match=r"tracking\.24: .*'tracked'.*\(got 'lost'\)"):
+        codec.decode(_payload(obj), SkeletonFrame)
