@@ -1,4 +1,17 @@
-"""ZMP preview control on the cart-table / linear inverted pendulum model (Kajita et al. 2003, with integral action)."""
+"""ZMP preview control on the cart-table / linear inverted pendulum model (Kajita et al. 2003, with integral action).
+
+The gains come from scipy's discrete Riccati solver. The closed loop is then simulated without a
+Python loop over the periods: the preview feed-forward of every period is one correlation of the
+reference with the gains (numpy, C), and the loop itself, a 4-state linear system (the ZMP error integral and
+the CoM position, velocity, acceleration) driven by the reference and that feed-forward, is run in
+its modal coordinates: one first-order complex recursion per mode, each a C-level
+``scipy.signal.lfilter``. Hand-written because no library simulates a discrete state-space system
+from an initial state without a Python loop (``scipy.signal.dlsim`` loops per sample in Python). A
+37 s walk (3 700 periods) took ~50-60 ms to plan with the per-period loop, long enough to stall the
+100 Hz balance loop for several periods at a walk's start and stop; the two agree within 1e-9 m
+(tests/balance/test_balance_gait.py). Should the closed loop ever be defective (a repeated pole, an
+ill-conditioned mode basis), the per-period loop is used.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
+from scipy.signal import lfilter
 
 from shared.errors import ModelError
 
@@ -75,6 +89,37 @@ class ComTrajectory(NamedTuple):
     zmp: np.ndarray
 
 
+class ClosedLoop(NamedTuple):
+    """The preview-controlled cart-table as s_{i+1} = M s_i + N [ref_i, ff_i], s = (error integral before
+    period i, CoM position, velocity, acceleration), per axis; its modes M = V diag(poles) V⁻¹ (None
+    when M is defective or its mode basis ill-conditioned)."""
+
+    M: np.ndarray
+    N: np.ndarray
+    poles: np.ndarray | None
+    V: np.ndarray | None
+    Vinv: np.ndarray | None
+
+
+@lru_cache(maxsize=8)
+def closed_loop(settings: PreviewSettings) -> ClosedLoop:
+    """u_i = -gi·e_i - gx·x_i - ff_i with e_i = e_{i-1} + C x_i - ref_i and x_{i+1} = A x_i + B u_i, as one
+    linear system in (e_{i-1}, x_i)."""
+    g = preview_gains(settings)
+    b, c = g.B[:, 0], g.C[0]
+    M = np.zeros((4, 4))
+    M[0, 0], M[0, 1:] = 1.0, c
+    M[1:, 0] = -b * g.gi
+    M[1:, 1:] = g.A - np.outer(b, g.gi * c + g.gx)
+    N = np.zeros((4, 2))
+    N[0, 0] = -1.0
+    N[1:, 0], N[1:, 1] = b * g.gi, -b
+    poles, V = np.linalg.eig(M)
+    if np.linalg.cond(V) > 1e6 or np.min(np.abs(poles[:, None] - poles[None, :]) + np.eye(4) * 9) < 1e-9:
+        return ClosedLoop(M, N, None, None, None)
+    return ClosedLoop(M, N, poles, V, np.linalg.inv(V))
+
+
 def preview_com(
     zmp_ref: np.ndarray, com0: np.ndarray, settings: PreviewSettings,
     velocity0: np.ndarray | None = None, acceleration0: np.ndarray | None = None, error0: np.ndarray | None = None,
@@ -88,23 +133,51 @@ def preview_com(
     The reference is held at its last value beyond its end for the preview window.
     """
     ref = np.asarray(zmp_ref, dtype=float)
-    if ref.ndim != 2 or ref.shape[1] != 2 or not np.all(np.isfinite(ref)):
-        raise ModelError(f"zmp_ref must be a finite (k, 2) array, got shape {ref.shape}")
+    if ref.ndim != 2 or ref.shape[1] != 2 or len(ref) == 0 or not np.all(np.isfinite(ref)):
+        raise ModelError(f"zmp_ref must be a finite (k, 2) array with k >= 1, got shape {ref.shape}")
     g = preview_gains(settings)
     n, k = len(g.gd), len(ref)
     padded = np.vstack([ref, np.repeat(ref[-1:], n + 1, axis=0)])
-    x = np.zeros((3, 2))
-    x[0] = com0
+    s0 = np.zeros((4, 2))  # error integral, CoM position, velocity, acceleration per axis
+    s0[1] = com0
     if velocity0 is not None:
-        x[1] = velocity0
+        s0[2] = velocity0
     if acceleration0 is not None:
-        x[2] = acceleration0
-    err = np.zeros(2) if error0 is None else np.array(error0, dtype=float)
-    pos, vel, zmp = np.empty((k, 2)), np.empty((k, 2)), np.empty((k, 2))
-    for i in range(k):
-        p = (g.C @ x)[0]
-        pos[i], vel[i], zmp[i] = x[0], x[1], p
-        err += p - padded[i]
-        u = -g.gi * err - g.gx @ x - g.gd @ padded[i + 1:i + 1 + n]
-        x = g.A @ x + g.B @ u[None, :]
-    return ComTrajectory(pos, vel, zmp)
+        s0[3] = acceleration0
+    if error0 is not None:
+        s0[0] = error0
+    ff = np.empty((k, 2))  # Σ_j gd[j]·ref[i + 1 + j]: a correlation of the padded reference with the gains
+    for axis in range(2):
+        ff[:, axis] = np.correlate(padded[1:k + n, axis], g.gd, mode="valid")
+    loop = closed_loop(settings)
+    if loop.poles is None:
+        states = _simulate_loop(loop, s0, ref, ff)
+    else:
+        states = _simulate_modes(loop, s0, ref, ff)
+    c2 = g.C[0, 2]
+    return ComTrajectory(states[:, 1].copy(), states[:, 2].copy(), states[:, 1] + c2 * states[:, 3])
+
+
+def _simulate_modes(loop: ClosedLoop, s0: np.ndarray, ref: np.ndarray, ff: np.ndarray) -> np.ndarray:
+    """States (k, 4, 2) at periods 0..k-1: per mode m, z_{i+1} = p_m z_i + q_i with q = V⁻¹ N w, z_0 = V⁻¹ s0."""
+    k = len(ref)
+    w = np.stack([ref.T, ff.T], axis=1)  # (2 axes, 2 inputs, k)
+    q = np.matmul(loop.Vinv @ loop.N, w)  # (2 axes, 4 modes, k)
+    z0 = (loop.Vinv @ s0).T  # (2 axes, 4 modes)
+    z = np.empty((2, 4, k), dtype=complex)
+    z[:, :, 0] = z0
+    if k > 1:
+        for m, pole in enumerate(loop.poles):
+            # z_i = pole·z_{i-1} + q_{i-1}: lfilter's y_i = pole·y_{i-1} + x_i on x = q_0..q_{k-2}, from zi = pole·z_0
+            z[:, m, 1:], _ = lfilter([1.0], [1.0, -pole], q[:, m, :-1], axis=-1, zi=(pole * z0[:, m])[:, None])
+    return np.matmul(loop.V, z).real.transpose(2, 1, 0)  # (k, 4 states, 2 axes)
+
+
+def _simulate_loop(loop: ClosedLoop, s0: np.ndarray, ref: np.ndarray, ff: np.ndarray) -> np.ndarray:
+    """The same states by the per-period recursion (the fallback, and the reference in the tests)."""
+    states = np.empty((len(ref), 4, 2))
+    s = s0.copy()
+    for i in range(len(ref)):
+        states[i] = s
+        s = loop.M @ s + loop.N @ np.stack([ref[i], ff[i]])
+    return states

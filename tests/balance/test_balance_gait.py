@@ -235,6 +235,23 @@ def test_preview_continued_from_a_trajectorys_own_state_reproduces_it() -> None:
     assert np.abs(preview_com(ref[k:], full.position[k], s).position - full.position[k:]).max() > 1e-3
 
 
+def test_preview_in_modal_coordinates_matches_the_per_period_recursion() -> None:
+    """The lfilter simulation of the closed loop (what preview_com runs) equals the plain recursion
+    s_{i+1} = M s_i + N w_i within 1e-9 m over a 37 s walk-sized reference from a moving state."""
+    from services.balance_control import preview as P
+
+    s = PreviewSettings(dt_s=0.01, com_height_m=0.26)
+    loop = P.closed_loop(s)
+    assert loop.poles is not None  # the NAO's settings have distinct poles: the modal path is the one used
+    rng = np.random.default_rng(3)
+    ref = np.cumsum(rng.normal(0.0, 0.003, (3700, 2)), axis=0)
+    ff = rng.normal(0.0, 0.01, (3700, 2))
+    s0 = np.array([[0.002, -0.001], [0.01, -0.02], [0.1, 0.05], [0.3, -0.2]])
+    modal, direct = P._simulate_modes(loop, s0, ref, ff), P._simulate_loop(loop, s0, ref, ff)
+    assert np.abs(direct).max() > 0.1  # a trajectory that moves, so agreement means something
+    np.testing.assert_allclose(modal, direct, atol=1e-9, rtol=0)
+
+
 @pytest.mark.parametrize("when", ["start", "swing", "double"])
 def test_a_stopped_walk_lands_its_step_sets_the_feet_side_by_side_and_keeps_the_zmp_in_the_sole(when: str) -> None:
     """Gait.stop during the start shift, in a swing and between two steps: the past is unchanged,
