@@ -94,7 +94,9 @@ class Gait:
 
     def _center(self, f: Footstep) -> np.ndarray:
         """The sole centre of a placement (the ZMP target while it stands alone)."""
-        return np.array([f.x, f.y]) + _rotz(f.yaw)[:2, :2] @ self._offset[f.side]
+        c, s = math.cos(f.yaw), math.sin(f.yaw)
+        ox, oy = self._offset[f.side][:2].tolist()
+        return np.array([f.x + c * ox - s * oy, f.y + s * ox + c * oy])
 
     def _layout(self, steps: list[Footstep]) -> tuple[np.ndarray, list, list, dict[str, Footstep]]:
         """ZMP reference, swing side per period, (swing start period, from, to) per step and the
@@ -104,12 +106,14 @@ class Gait:
         feet = dict(self._start_feet)
         zmp, swing, starts = [], [], []
         prev = self._com0
+        ramps = {m: (np.arange(1, m + 1) / m)[:, None] for m in (n["start"], n["double"])}  # shared by every step
+        hold = np.ones((n["single"], 1))
         for j, step in enumerate(steps):
             stance = self._center(feet[other(step.side)])
             n_move = n["start"] if j == 0 else n["double"]
-            zmp.append(prev + (stance - prev) * (np.arange(1, n_move + 1) / n_move)[:, None])
+            zmp.append(prev + (stance - prev) * ramps[n_move])
             swing += [None] * n_move
-            zmp.append(np.repeat(stance[None], n["single"], axis=0))
+            zmp.append(hold * stance)
             starts.append((len(swing), feet[step.side], step))
             swing += [step.side] * n["single"]
             feet[step.side] = step
@@ -135,16 +139,21 @@ class Gait:
         self.swing_pos = np.full((k, 3), np.nan)
         self.swing_vel = np.full((k, 3), np.nan)
         self.swing_yaw = np.full(k, np.nan)
-        for i0, a, b in starts:
+        if starts:  # every swing has the same profile in time: all steps at once, (steps, n_ss)
             s = (np.arange(1, n_ss + 1)) / n_ss
             sxy = _smooth((s - 0.15) / 0.7)  # lift first, travel, then set down
-            yaw = a.yaw + sxy * math.atan2(math.sin(b.yaw - a.yaw), math.cos(b.yaw - a.yaw))
-            self.swing_pos[i0:i0 + n_ss, 0] = a.x + sxy * (b.x - a.x)
-            self.swing_pos[i0:i0 + n_ss, 1] = a.y + sxy * (b.y - a.y)
-            self.swing_pos[i0:i0 + n_ss, 2] = ground_z + settings.step_height_m * np.sin(np.pi * s) ** 2
-            self.swing_yaw[i0:i0 + n_ss] = yaw
-            seg = np.vstack([[a.x, a.y, ground_z], self.swing_pos[i0:i0 + n_ss]])
-            self.swing_vel[i0:i0 + n_ss] = np.diff(seg, axis=0) / dt_s
+            i0 = np.array([st[0] for st in starts])
+            ends = np.array([(a.x, a.y, a.yaw, b.x, b.y, b.yaw) for _, a, b in starts]).T
+            ax, ay, ayaw, bx, by, byaw = ends[:, :, None]
+            rows = i0[:, None] + np.arange(n_ss)
+            pos = np.empty((len(starts), n_ss + 1, 3))  # with the lift-off point first, for the velocity
+            pos[:, 0, 0], pos[:, 0, 1], pos[:, 0, 2] = ends[0], ends[1], ground_z
+            pos[:, 1:, 0] = ax + sxy * (bx - ax)
+            pos[:, 1:, 1] = ay + sxy * (by - ay)
+            pos[:, 1:, 2] = ground_z + settings.step_height_m * np.sin(np.pi * s) ** 2
+            self.swing_pos[rows] = pos[:, 1:]
+            self.swing_yaw[rows] = ayaw + sxy * np.arctan2(np.sin(byaw - ayaw), np.cos(byaw - ayaw))
+            self.swing_vel[rows] = np.diff(pos, axis=1) / dt_s
         self.length = k
 
     def stop(self, k: int, landing: Callable[[str], Stance] | None = None) -> bool:
