@@ -27,7 +27,7 @@ as room, only supplies pass-through states (velocity, acceleration at each waypo
 waypoint-to-waypoint section is a state-to-state Ruckig problem between them. Ruckig's sections are
 time-optimal given those states, the spline's are not, yet the durations come out the same (median
 11.62 s against 11.63 s on the bench sets) because the spline runs against the full limits while the
-pass-through states keep 20–40 % room. The spline design costs ~39 % fewer instructions per plan
+pass-through states keep 20–40 % room. The spline design costs ~42 % fewer instructions per plan
 (callgrind, OPENBLAS_NUM_THREADS=1: 4.29 M → 2.48 M): 20 Ruckig solves (~27 % of the old plan) and reading their 120 phase
 profiles back into Python (~22 %) become 2 of each. The pass-through states and the spline are
 hand-written because no library supplies a limit-stretched clamped spline with this sampling.
