@@ -115,7 +115,7 @@ def closed_loop(settings: PreviewSettings) -> ClosedLoop:
     N[0, 0] = -1.0
     N[1:, 0], N[1:, 1] = b * g.gi, -b
     poles, V = np.linalg.eig(M)
-    if np.linalg.cond(V) > 1e6 or np.min(np.abs(poles[:, None] - poles[None, :]) + np.eye(4) * 9) < 1e-9:
+    if np.linalg.cond(V) > 1e6:  # defective (repeated pole) or nearly so: its modes would amplify rounding
         return ClosedLoop(M, N, None, None, None)
     return ClosedLoop(M, N, poles, V, np.linalg.inv(V))
 

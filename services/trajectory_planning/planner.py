@@ -434,13 +434,12 @@ class TrajectoryPlanner:
         pool = self._pool
         while len(pool) < 2:
             pool.append(ruckig.Trajectory(6))
-        inp, rest = self._inp, [0.0] * 6
+        inp, rest = self._inp, np.zeros(6)
         ends = ((points[0], v[:, 0], a0, points[1], v[:, 1], acc[:, 1]),
                 (points[-2], v[:, -2], acc[:, -1], points[-1], rest, rest))
         for k, (p0, v0, a0_, p1, v1, a1) in enumerate(ends):
             inp.current_position, inp.current_velocity, inp.current_acceleration = p0.tolist(), v0.tolist(), a0_.tolist()
-            inp.target_position, inp.target_velocity = p1.tolist(), v1 if v1 is rest else v1.tolist()
-            inp.target_acceleration = a1 if a1 is rest else a1.tolist()
+            inp.target_position, inp.target_velocity, inp.target_acceleration = p1.tolist(), v1.tolist(), a1.tolist()
             if int(self._otg.calculate(inp, pool[k])) not in _RUCKIG_OK:
                 return None
         first, last = pool[0], pool[1]
