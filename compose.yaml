@@ -7,6 +7,13 @@
 #
 # Probe from any machine that reaches a router:
 #   zenoh --connect tcp/<host>:7447 liveliness get -k 'mimic/service/**'
+#
+# Real-time scheduling: the routers, motion-mapping, balance-control, the simulations and
+# trajectory-planning ask for SCHED_FIFO (their realtime_priority setting, shared/realtime.py), which
+# needs CAP_SYS_NICE: every container here is granted it. On a kernel with RT group scheduling
+# (CONFIG_RT_GROUP_SCHED, cgroup v1) a container also needs RT time: add cpu_rt_runtime: 950ms.
+# Without either the service logs one warning and runs under the normal scheduler (health detail
+# "scheduling" says which it got).
 
 x-control: &control
   image: mimic-control:0.1.0
@@ -14,6 +21,7 @@ x-control: &control
   profiles: [control]
   networks: [control]
   restart: unless-stopped
+  cap_add: [SYS_NICE]
   depends_on: {router-control: {condition: service_started}}
   environment: &control-env
     MIMIC_ROUTER: tcp/router-control:7447
@@ -25,6 +33,7 @@ x-training: &training
   profiles: [training]
   networks: [training]
   restart: unless-stopped
+  cap_add: [SYS_NICE]
   depends_on: {router-training: {condition: service_started}}
   environment: &training-env
     MIMIC_ROUTER: tcp/router-training:7447
@@ -45,6 +54,7 @@ services:
     networks: [control, backbone]
     ports: ["7447:7447"]
     restart: unless-stopped
+    cap_add: [SYS_NICE]
 
   router-training:
     image: mimic-training:0.1.0
@@ -54,6 +64,7 @@ services:
     networks: [training, backbone]
     ports: ["7448:7447"]
     restart: unless-stopped
+    cap_add: [SYS_NICE]
 
   capture-replay:
     <<: *control

@@ -12,6 +12,9 @@ Publisher (this process) -> zenoh router (its own process) -> subscriber (its ow
 * ``inline``: the same, with the consumer called on zenoh's thread (``subscribe(..., inline=True)``,
               what balance-control and the simulation use for their mailbox inputs).
 
+The router runs SCHED_FIFO at its default priority and the subscriber at ``--realtime-priority``
+(default 30, what balance-control and motion-mapping ask for; 0 for the normal scheduler), as
+``mimic up`` runs them (shared/realtime.py); ``--router-realtime-priority 0`` for a normal router.
 Prints p50/p99/p99.9 latency and loss per path and rate, and the ratios of medians to raw.
 Where the typed path's time goes per stage: scripts/bench_codec.py.
 Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
@@ -36,7 +39,8 @@ sys.path.insert(0, str(ROOT))
 from shared.bus import Node, open_session, zenoh_config  # noqa: E402
 from shared.contract import Contract, Port  # noqa: E402
 from shared.messages import SkeletonFrame  # noqa: E402
-from shared.router import wait_for_endpoint  # noqa: E402
+from shared.realtime import permitted, set_realtime  # noqa: E402
+from shared.router import REALTIME_PRIORITY, wait_for_endpoint  # noqa: E402
 from shared.settings import ServiceSettings  # noqa: E402
 
 KEY = "mimic/capture/skeleton"
@@ -54,8 +58,9 @@ def _frame_fields(i: int) -> dict:
     return dict(body_id=1, frame_index=i, positions_camera=tuple((rng.normal(0, 0.3, 75) + 2.0).tolist()), tracking=("tracked",) * 25)
 
 
-def subscriber(endpoint: str, mode: str, out: str) -> None:
+def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int) -> None:
     """Child process: record one latency [s] per message until STOP."""
+    set_realtime(realtime_priority, "bench subscriber")  # before the session: zenoh's threads inherit it
     latencies: list[float] = []
     done = False
     if mode == "raw":
@@ -94,9 +99,10 @@ def subscriber(endpoint: str, mode: str, out: str) -> None:
     session.close()
 
 
-def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path) -> tuple[np.ndarray, int]:
+def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path, realtime_priority: int) -> tuple[np.ndarray, int]:
     out = str(tmp / f"{mode}-{rate_hz:g}")
-    child = subprocess.Popen([sys.executable, __file__, "--role", "sub", "--endpoint", endpoint, "--mode", mode, "--out", out])
+    child = subprocess.Popen([sys.executable, __file__, "--role", "sub", "--endpoint", endpoint, "--mode", mode, "--out", out,
+                              "--realtime-priority", str(realtime_priority)])
     while not Path(out + ".ready").exists():
         time.sleep(0.01)
     time.sleep(0.5)
@@ -132,30 +138,35 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--rates", type=float, nargs="*", default=[30.0, 100.0, 500.0])
+    parser.add_argument("--realtime-priority", type=int, default=30, help="the subscriber's SCHED_FIFO priority (0: normal)")
+    parser.add_argument("--router-realtime-priority", type=int, default=REALTIME_PRIORITY, help="the router's (0: normal)")
     parser.add_argument("--role", choices=["main", "sub"], default="main", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
     parser.add_argument("--mode", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role == "sub":
-        subscriber(args.endpoint, args.mode, args.out)
+        subscriber(args.endpoint, args.mode, args.out, args.realtime_priority)
         return 0
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
-    router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint], cwd=ROOT, stderr=subprocess.DEVNULL)
+    router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint,
+                               "--realtime-priority", str(args.router_realtime_priority)], cwd=ROOT, stderr=subprocess.DEVNULL)
     try:
         wait_for_endpoint(endpoint, 15)
         payload = len(SkeletonFrame.build(**_frame_fields(0)).model_dump_json())
-        print(f"one hop through the router ({endpoint}), skeleton frame ≈ {payload} B as JSON; {args.seconds:g} s per rate")
+        print(f"one hop through the router ({endpoint}), skeleton frame ≈ {payload} B as JSON; {args.seconds:g} s per rate; "
+              f"SCHED_FIFO priority router {args.router_realtime_priority}, subscriber {args.realtime_priority} "
+              f"({'permitted' if permitted() else 'NOT permitted here: both run under the normal scheduler'})")
         print(f"{'path':<6}{'rate Hz':>8}{'sent':>7}{'lost %':>8}{'p50 ms':>9}{'p99 ms':>9}{'p99.9 ms':>10}{'max ms':>9}")
         with tempfile.TemporaryDirectory() as tmp:
             medians: dict[tuple[str, float], float] = {}
             for rate in args.rates:
                 for mode in MODES:
-                    lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp))
+                    lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp), args.realtime_priority)
                     ms = lat * 1e3
                     p50, p99, p999 = np.percentile(ms, [50, 99, 99.9]) if len(ms) else (np.nan,) * 3
                     medians[(mode, rate)] = p50

@@ -208,6 +208,7 @@ class Node:
         self._closers: list[Callable[[], None]] = []
         self._deliveries: list[_Delivery] = []
         self._token: zenoh.LivelinessToken | None = None  # declared by ready(), once every handler exists
+        self.scheduling: dict[str, Any] | None = None  # shared.realtime's report, set by service_node
         health_key, schema_key = self.keys.service_health(contract.name), self.keys.service_schema(contract.name)
         self._declare_query(health_key, lambda q: json_reply(q, self.health().model_dump(mode="json"), health_key))
         self._declare_query(schema_key, lambda q: json_reply(q, contract.schema(), schema_key))
@@ -247,7 +248,8 @@ class Node:
                 rejected=dict(self._rejected),
                 last_rejections=tuple(self._rejections),
                 last_error=self._last_error,
-                detail={**self.detail, "dropped_stale": {d.key: d.dropped for d in self._deliveries}},
+                detail={**self.detail, "dropped_stale": {d.key: d.dropped for d in self._deliveries},
+                        **({"scheduling": self.scheduling} if self.scheduling is not None else {})},
             )
 
     # -- ports ----------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import socket
 import threading
@@ -16,8 +17,11 @@ import time
 
 import zenoh
 
+from shared.realtime import set_realtime
+
 log = logging.getLogger("mimic.router")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+REALTIME_PRIORITY = 40  # above the services: every hop passes through the router (shared.realtime)
 
 
 def router_config(listen: list[str], connect: list[str] = ()) -> zenoh.Config:
@@ -60,14 +64,20 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m shared.router", description=__doc__.splitlines()[0])
     parser.add_argument("--listen", action="append", help=f"endpoint to listen on (default {DEFAULT_ENDPOINT})")
     parser.add_argument("--connect", action="append", default=[], help="another router to connect to")
+    parser.add_argument("--realtime-priority", type=int, choices=range(100), metavar="0-99",
+                        default=int(os.environ.get("MIMIC_ROUTER_REALTIME_PRIORITY", REALTIME_PRIORITY)),
+                        help=f"SCHED_FIFO priority of the router's threads, 0 for the normal scheduler "
+                        f"(default {REALTIME_PRIORITY}, env MIMIC_ROUTER_REALTIME_PRIORITY)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(levelname)s %(message)s")
+    scheduling = set_realtime(args.realtime_priority, "router")
     listen = args.listen or [DEFAULT_ENDPOINT]
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     with zenoh.open(router_config(listen, args.connect)):
-        log.info("zenoh router listening on %s%s", ", ".join(listen), f", connected to {args.connect}" if args.connect else "")
+        log.info("zenoh router listening on %s%s (%s %d)", ", ".join(listen), f", connected to {args.connect}" if args.connect else "",
+                 scheduling["policy"], scheduling["priority"])
         stop.wait()
     log.info("router stopped")
 

@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 from shared.bus import Node, open_session
 from shared.contract import Contract
+from shared.realtime import set_realtime
 from shared.settings import ServiceSettings
 
 
@@ -17,10 +18,16 @@ def configure_logging(name: str, level: str) -> None:
 
 @contextlib.contextmanager
 def service_node(contract: Contract, settings: ServiceSettings, *, signals: bool = True) -> Iterator[Node]:
-    """Open a session and a node for ``contract``; stop on SIGINT/SIGTERM; close both on exit."""
+    """Open a session and a node for ``contract``; stop on SIGINT/SIGTERM; close both on exit.
+
+    The scheduling policy is set first (``settings.realtime_priority``), so zenoh's threads, which
+    the session starts, inherit it; the node's health detail reports it under ``scheduling``.
+    """
     configure_logging(contract.name, settings.log_level)
+    scheduling = set_realtime(settings.realtime_priority, contract.name)
     with open_session(settings) as session:
         node = Node(session, contract, settings)
+        node.scheduling = scheduling
         if signals:
             node.handle_signals()
         try:

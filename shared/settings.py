@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import socket
-from typing import Literal, TypeVar
+from typing import Any, Literal, TypeVar
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -15,6 +15,15 @@ S = TypeVar("S", bound="ServiceSettings")
 def default_instance() -> str:
     """``<hostname>-<pid>``: unique per process, readable in liveliness listings."""
     return f"{socket.gethostname()}-{os.getpid()}".lower().replace(".", "-")
+
+
+def realtime_priority(default: int) -> Any:
+    """The ``realtime_priority`` field with a service's own default (the services on the capture ->
+    command path ask for SCHED_FIFO; see shared.realtime)."""
+    return Field(
+        default, ge=0, le=99, description="SCHED_FIFO priority of the service's threads (0: the normal scheduler); "
+        "needs CAP_SYS_NICE or an rtprio limit, else one warning and the normal scheduler (shared.realtime)"
+    )
 
 
 class ServiceSettings(BaseSettings):
@@ -29,6 +38,7 @@ class ServiceSettings(BaseSettings):
     root: str = Field("mimic", description="key-expression root, so two stacks can share a network")
     instance: str = Field(default_factory=default_instance, description="instance name in the liveliness token")
     log_level: Literal["debug", "info", "warning", "error"] = "info"
+    realtime_priority: int = realtime_priority(0)
 
     @classmethod
     def from_cli(cls: type[S], argv: list[str] | None = None) -> S:

@@ -5,11 +5,13 @@ from __future__ import annotations
 from pydantic import Field
 
 from shared.contract import Contract, Port
-from shared.settings import ServiceSettings
+from shared.settings import ServiceSettings, realtime_priority
 
 
 class Settings(ServiceSettings):
     """balance-control settings (CLI flags or MIMIC_* env)."""
+
+    realtime_priority: int = realtime_priority(30)  # SCHED_FIFO: the control loop
 
     rate_hz: float = Field(100.0, ge=10, le=1000, description="control rate [Hz]; the controller's period is 1 / rate_hz")
     bypass: bool = Field(False, description="baseline: send the mapped targets directly (the simulator only clamps them), no balance QP")

@@ -7,11 +7,13 @@ from typing import Literal
 from pydantic import Field
 
 from shared.contract import Contract, Port
-from shared.settings import ServiceSettings
+from shared.settings import ServiceSettings, realtime_priority
 
 
 class Settings(ServiceSettings):
     """motion-mapping settings (CLI flags or MIMIC_* env)."""
+
+    realtime_priority: int = realtime_priority(30)  # SCHED_FIFO: every skeleton frame is on the capture -> command path
 
     method: Literal["ga_lvvj", "euler"] = Field("ga_lvvj", description="mapping method: seed 2's GA-LVVJ or seed 1's Euler mapping")
     use_contacts: bool = Field(True, description="drive the support mode by FSR foot contacts when the recording has them")

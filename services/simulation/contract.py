@@ -11,7 +11,7 @@ from services.simulation.physics import MIN_PHYSICS_HZ
 from services.simulation.robot import ROBOTS
 from shared.contract import Contract, Port
 from shared.messages.base import FloatArray, Frozen
-from shared.settings import ServiceSettings
+from shared.settings import ServiceSettings, realtime_priority
 
 RobotName = Literal["nao", "jaco2"]
 MAX_STEP_S = 60.0
@@ -22,6 +22,8 @@ MAX_RENDER_S = 600.0
 
 class Settings(ServiceSettings):
     """simulation settings (CLI flags or MIMIC_* env); one process simulates one robot."""
+
+    realtime_priority: int = realtime_priority(20)  # SCHED_FIFO: the robot's stand-in: its state closes the control loop
 
     robot: RobotName = Field("nao", description="which robot this instance simulates; names the service simulation-<robot>")
     pacing: Literal["realtime", "fast", "lockstep"] = Field(

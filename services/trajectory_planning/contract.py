@@ -5,11 +5,13 @@ from __future__ import annotations
 from pydantic import Field
 
 from shared.contract import Contract, Port
-from shared.settings import ServiceSettings
+from shared.settings import ServiceSettings, realtime_priority
 
 
 class Settings(ServiceSettings):
     """trajectory-planning settings (CLI flags or MIMIC_* env)."""
+
+    realtime_priority: int = realtime_priority(30)  # SCHED_FIFO: streams the 100 Hz setpoints
 
     state_max_age_s: float = Field(0.5, gt=0, description="plan only from a jaco2/state younger than this [s]")
     max_step_rad: float = Field(0.6, gt=0, description="refuse waypoints where a joint moves more than this between two [rad]")

@@ -25,12 +25,21 @@ def run(args: argparse.Namespace) -> int:
         for report in reports:
             print(json.dumps(report))
         return 0
-    print(f"{'service':<22}{'instance':<28}{'status':<10}{'up [s]':>8}{'in':>9}{'out':>9}{'rejected':>10}")
+    print(f"{'service':<22}{'instance':<28}{'status':<10}{'up [s]':>8}{'in':>9}{'out':>9}{'rejected':>10}  scheduling")
     for report in sorted(reports, key=lambda r: r["service"]):
         print(
             f"{report['service']:<22}{report['instance']:<28}{report['status']:<10}{report['uptime_s']:>8.0f}"
             f"{sum(report['messages_in'].values()):>9}{sum(report['messages_out'].values()):>9}{sum(report['rejected'].values()):>10}"
+            f"  {_scheduling(report['detail'].get('scheduling'))}"
         )
         if report["last_error"]:
             print(f"  last error: {report['last_error']}")
     return 0
+
+
+def _scheduling(report: dict | None) -> str:
+    """``FIFO 30``, ``normal``, or ``normal (FIFO 30 not permitted)`` from a health detail's scheduling report."""
+    if not report:
+        return "?"
+    got = "normal" if report["policy"] == "SCHED_OTHER" else f"{report['policy'].removeprefix('SCHED_')} {report['priority']}"
+    return f"{got} (FIFO {report['requested']} not permitted)" if report.get("error") else got

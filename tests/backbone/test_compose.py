@@ -95,3 +95,27 @@ def test_the_control_image_installs_no_torch():
 def test_control_host_services_do_not_import_torch(launch):
     code = f"import sys, {launch.module}.service; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
+
+
+def _asks_for_realtime(name: str) -> bool:
+    if name.startswith("router-"):
+        from shared.router import REALTIME_PRIORITY
+
+        return REALTIME_PRIORITY > 0
+    launch = next(s for s in STACK if s.name == name)
+    settings = importlib.import_module(launch.module + ".contract").Settings
+    return settings.model_fields["realtime_priority"].default > 0
+
+
+REALTIME = [name for name in sorted(COMPOSE["services"]) if _asks_for_realtime(name)]
+
+
+def test_the_services_on_the_capture_to_command_path_ask_for_realtime_scheduling():
+    assert {"router-control", "motion-mapping", "balance-control", "simulation-nao"} <= set(REALTIME)
+    assert "evaluation" not in REALTIME  # off the latency path: it must not preempt the ones on it
+
+
+@pytest.mark.parametrize("name", REALTIME)
+def test_every_container_that_asks_for_realtime_scheduling_may_have_it(name):
+    """SCHED_FIFO needs CAP_SYS_NICE inside a container (shared/realtime.py)."""
+    assert "SYS_NICE" in COMPOSE["services"][name].get("cap_add", []), f"{name} asks for SCHED_FIFO without CAP_SYS_NICE"

@@ -11,6 +11,7 @@ import time
 import zenoh
 
 from conftest import ROOT, free_port
+from shared import realtime
 from shared.bus import zenoh_config
 from shared.router import wait_for_endpoint
 from shared.stack import STACK, launches
@@ -41,6 +42,13 @@ def test_up_lists_every_service_restarts_a_dead_one_and_stops_cleanly():
             tokens = _wait_tokens(session, lambda t: {k.split("/")[2] for k in t} >= expected, 60)
             assert {k.split("/")[2] for k in tokens} >= expected, tokens
             print(f"all {len(expected)} services listed after {time.monotonic() - started:.1f} s")
+            status = subprocess.run([sys.executable, "-m", "shared.cli", "status", "--router", endpoint], cwd=ROOT,
+                                    capture_output=True, text=True, timeout=60)
+            assert status.returncode == 0, status.stderr
+            rows = {line.split()[0]: line for line in status.stdout.splitlines()[1:] if line and not line.startswith(" ")}
+            fifo = "FIFO 30" if realtime.permitted(30) else "normal (FIFO 30 not permitted)"
+            assert rows["balance-control"].endswith(fifo) and rows["motion-mapping"].endswith(fifo), status.stdout
+            assert rows["evaluation"].endswith("  normal"), status.stdout  # off the latency path
             victim = next(k for k in tokens if k.split("/")[2] == "capture-replay")
             pid = int(victim.rsplit("-", 1)[1])
             os.kill(pid, signal.SIGKILL)

@@ -10,7 +10,7 @@ import pytest
 
 from services.balance_control.contract import CONTRACT, Settings
 from services.balance_control.service import BalanceControl
-from shared import codec
+from shared import codec, realtime
 from shared.errors import SolverError
 from shared.keys import Keys
 from shared.messages import Health, JointCommand, JointTargets, LocomotionCommand, RobotState, SupportMode
@@ -73,6 +73,9 @@ def test_commands_flow_at_the_control_rate_for_every_actuated_joint(session, sta
     assert cmd.velocities is not None and np.all(np.isfinite(cmd.positions))
     health = Health.model_validate(svc.health(session))
     assert health.status == "ok" and health.detail["bypass"] is False
+    scheduling = health.detail["scheduling"]  # the control loop asks for SCHED_FIFO (shared.realtime)
+    assert scheduling["requested"] == 30
+    assert scheduling["policy"] == ("SCHED_FIFO" if realtime.permitted(30) else "SCHED_OTHER"), scheduling
     schema = query_json(session, "mimic/service/balance-control/schema")
     assert [p["topic"] for p in schema["produces"]] == ["nao/command"]
     assert {p["topic"] for p in schema["consumes"]} == {"nao/targets", "nao/mode", "nao/walk", "nao/state"}
