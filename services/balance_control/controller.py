@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 
 from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance
-from services.balance_control.gait import Gait, GaitSettings
+from services.balance_control.gait import Gait, GaitSettings, preview_model
+from services.balance_control.preview import closed_loop
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, rotation_error
 from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode, support_sides
 from services.balance_control.transitions import (
@@ -269,6 +270,8 @@ class BalanceController:
         self._told_walking = False
         self._leg_blend = 1.0
         self._double_s = self.settings.walk_settle_s  # standing since the reset: a walk may start at once
+        # the preview gains of a walk from this stance, computed now rather than in the period a walk starts
+        closed_loop(preview_model(self.settings.gait, self.settings.dt_s, float(self.qp.com()[2]) - self.ground_z))
 
     @property
     def stable_pose(self) -> np.ndarray:

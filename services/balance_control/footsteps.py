@@ -64,13 +64,18 @@ def _increments(cmd: np.ndarray, settings: FootstepSettings) -> int:
                 math.ceil(abs(cmd[2]) / (settings.max_step_yaw_rad / 2) - 1e-9)))
     if n == 0 or abs(cmd[2]) < 1e-9:
         return n
+    block = 64  # candidate counts tried at once (one numpy evaluation instead of one per candidate)
     while True:
-        yaws = cmd[2] * np.arange(n + 1) / n  # headings relative to the start, at each increment's ends
+        m = np.arange(n, n + block)[:, None]  # (candidates, 1)
+        j = np.arange(n + block)[None, :]  # increment ends 0..m of each candidate, masked beyond m
+        yaws = cmd[2] * j / m  # headings relative to the start, at each increment's ends
         c, s = np.cos(yaws), np.sin(yaws)
-        local = np.column_stack([c * cmd[0] + s * cmd[1], -s * cmd[0] + c * cmd[1]]) / n
-        if np.all(np.abs(local) <= half + 1e-9):
-            return n
-        n += 1
+        ok = ((np.abs(c * cmd[0] + s * cmd[1]) / m <= half[0] + 1e-9)
+              & (np.abs(-s * cmd[0] + c * cmd[1]) / m <= half[1] + 1e-9)) | (j > m)
+        fits = np.flatnonzero(ok.all(axis=1))
+        if fits.size:
+            return n + int(fits[0])
+        n += block
 
 
 def plan_footsteps(
@@ -101,19 +106,22 @@ def plan_footsteps(
     feet = {"left": left, "right": right}
     steps: list[Footstep] = []
 
-    def place(side: str, i: int) -> Footstep:
+    mx, my, ddx, ddy = float(mid0[0]), float(mid0[1]), float(disp[0]), float(disp[1])
+    half_width, turn = settings.stance_width_m / 2, float(cmd[2])
+
+    def place(side: str, i: int) -> Footstep:  # in floats: numpy's per-call overhead was 2 ms of a 51-step plan
         f = i / n
-        yaw = yaw0 + f * cmd[2]
+        yaw = yaw0 + f * turn
         sign = 1.0 if side == "left" else -1.0
-        off = np.array([-math.sin(yaw), math.cos(yaw)]) * sign * settings.stance_width_m / 2
-        p = mid0 + f * disp + off
+        px = mx + f * ddx - math.sin(yaw) * sign * half_width
+        py = my + f * ddy + math.cos(yaw) * sign * half_width
         stance = feet["right" if side == "left" else "left"]
-        ys = np.array([-math.sin(stance.yaw), math.cos(stance.yaw)]) * sign  # from stance toward this side
-        rel = p - np.array([stance.x, stance.y])
-        lateral = float(rel @ ys)
+        ysx, ysy = -math.sin(stance.yaw) * sign, math.cos(stance.yaw) * sign  # from stance toward this side
+        lateral = (px - stance.x) * ysx + (py - stance.y) * ysy
         if lateral < settings.min_width_m:
-            p = p + ys * (settings.min_width_m - lateral)
-        return Footstep(side, float(p[0]), float(p[1]), wrap(yaw))
+            push = settings.min_width_m - lateral
+            px, py = px + ysx * push, py + ysy * push
+        return Footstep(side, px, py, wrap(yaw))
 
     side = lead
     for i in range(1, n + 1):

@@ -36,6 +36,19 @@ class GaitSettings:
     preview: PreviewSettings = field(default_factory=PreviewSettings)
 
 
+LIPM_HEIGHT_STEP_M = 0.001
+
+
+def preview_model(settings: GaitSettings, dt_s: float, height_m: float) -> PreviewSettings:
+    """The preview model of a walk whose CoM starts ``height_m`` over the soles, the height rounded to
+    ``LIPM_HEIGHT_STEP_M``. Its gains (a Riccati solve, ~5 ms) are cached per model; at the measured
+    height itself every walk missed that cache inside the control period that starts it. 0.5 mm of
+    ~260 mm moves the pendulum's time constant by 0.1 %."""
+    p = settings.preview
+    height = round(height_m / LIPM_HEIGHT_STEP_M) * LIPM_HEIGHT_STEP_M
+    return PreviewSettings(dt_s, height, p.horizon_s, p.q_error, p.r_jerk)
+
+
 def _rotz(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -89,8 +102,7 @@ class Gait:
         self._set(zmp_ref, swing, starts, feet, traj.position, traj.velocity, traj.zmp)
 
     def _preview(self) -> PreviewSettings:
-        p = self.settings.preview
-        return PreviewSettings(self.dt, self.com_height - self.ground_z, p.horizon_s, p.q_error, p.r_jerk)
+        return preview_model(self.settings, self.dt, self.com_height - self.ground_z)
 
     def _center(self, f: Footstep) -> np.ndarray:
         """The sole centre of a placement (the ZMP target while it stands alone)."""

@@ -55,7 +55,7 @@ class PreviewGains(NamedTuple):
     gd: np.ndarray
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=64)
 def preview_gains(settings: PreviewSettings) -> PreviewGains:
     """Optimal preview gains from the discrete Riccati equation of the augmented (error, state) system."""
     dt, zc = settings.dt_s, settings.com_height_m
@@ -101,7 +101,7 @@ class ClosedLoop(NamedTuple):
     Vinv: np.ndarray | None
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=64)
 def closed_loop(settings: PreviewSettings) -> ClosedLoop:
     """u_i = -gi·e_i - gx·x_i - ff_i with e_i = e_{i-1} + C x_i - ref_i and x_{i+1} = A x_i + B u_i, as one
     linear system in (e_{i-1}, x_i)."""
@@ -159,18 +159,27 @@ def preview_com(
 
 
 def _simulate_modes(loop: ClosedLoop, s0: np.ndarray, ref: np.ndarray, ff: np.ndarray) -> np.ndarray:
-    """States (k, 4, 2) at periods 0..k-1: per mode m, z_{i+1} = p_m z_i + q_i with q = V⁻¹ N w, z_0 = V⁻¹ s0."""
+    """States (k, 4, 2) at periods 0..k-1: per mode m, z_{i+1} = p_m z_i + q_i with q = V⁻¹ N w, z_0 = V⁻¹ s0.
+
+    M is real, so its complex modes come in conjugate pairs whose coordinates stay conjugate (real
+    s0 and inputs): one mode of each pair is run and counted twice in s = Σ V_m z_m (real part),
+    and every product is a plain 2-D one per axis (a stacked ``matmul`` of (4, 2) by (2, k) took
+    0.4 ms for a 37 s walk)."""
     k = len(ref)
-    w = np.stack([ref.T, ff.T], axis=1)  # (2 axes, 2 inputs, k)
-    q = np.matmul(loop.Vinv @ loop.N, w)  # (2 axes, 4 modes, k)
-    z0 = (loop.Vinv @ s0).T  # (2 axes, 4 modes)
-    z = np.empty((2, 4, k), dtype=complex)
-    z[:, :, 0] = z0
-    if k > 1:
-        for m, pole in enumerate(loop.poles):
-            # z_i = pole·z_{i-1} + q_{i-1}: lfilter's y_i = pole·y_{i-1} + x_i on x = q_0..q_{k-2}, from zi = pole·z_0
-            z[:, m, 1:], _ = lfilter([1.0], [1.0, -pole], q[:, m, :-1], axis=-1, zi=(pole * z0[:, m])[:, None])
-    return np.matmul(loop.V, z).real.transpose(2, 1, 0)  # (k, 4 states, 2 axes)
+    keep = loop.poles.imag >= 0  # the real poles and one of each conjugate pair
+    poles, vn, z0 = loop.poles[keep], (loop.Vinv @ loop.N)[keep], (loop.Vinv @ s0)[keep]  # z0: (modes, 2 axes)
+    v = loop.V[:, keep] * np.where(poles.imag > 0, 2.0, 1.0)
+    states = np.empty((k, 4, 2))
+    for axis in range(2):
+        z = np.empty((len(poles), k), dtype=complex)
+        z[:, 0] = z0[:, axis]
+        if k > 1:
+            q = vn @ np.stack([ref[:-1, axis], ff[:-1, axis]])  # (modes, k - 1)
+            for m, pole in enumerate(poles):
+                # z_i = pole·z_{i-1} + q_{i-1}: lfilter's y_i = pole·y_{i-1} + x_i on x = q_0..q_{k-2}, from zi = pole·z_0
+                z[m, 1:], _ = lfilter([1.0], [1.0, -pole], q[m], zi=[pole * z0[m, axis]])
+        states[:, :, axis] = (v.real @ z.real - v.imag @ z.imag).T
+    return states
 
 
 def _simulate_loop(loop: ClosedLoop, s0: np.ndarray, ref: np.ndarray, ff: np.ndarray) -> np.ndarray:
