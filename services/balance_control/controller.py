@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -110,6 +110,12 @@ class BalanceSettings:
     only (punch double -.022/-.007, seed 0), and a stance step in double support when the targets'
     stance stayed off by > 2 cm / 0.1 rad for 0.2 s (seed 0: walk unchanged, its double supports last
     1-2 frames; punch double -.011/-.005; after 0 s the physical CoM left the feet by 38 mm on walk).
+    walk_plan_in_stages: a queued walk is planned one stage per period while it waits in double
+    support (Gait.in_stages: footsteps, ZMP layout, CoM preview, swing profiles) and moved to the
+    CoM of the period it starts in (Gait.rebase, exact), instead of whole in that period: planning
+    a 15-51-step walk took 2-5 ms on top of the period's 2.5-3 ms, which held up the command that
+    answered any targets arriving meanwhile (balance-control's capture -> command p99). A walk
+    queued after the robot has already stood walk_settle_s starts 3 periods later than before.
     """
 
     dt_s: float = 0.01
@@ -139,6 +145,7 @@ class BalanceSettings:
     torso_tilt_rate: float = 0.2
     torso_tilt_walk_max_rad: float = 0.35
     walk_stop_at_targets: bool = True
+    walk_plan_in_stages: bool = True
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
     gait: GaitSettings = field(default_factory=GaitSettings)
@@ -232,6 +239,8 @@ class BalanceController:
         self.gait: Gait | None = None
         self._k = 0
         self.pending: WalkCommand | None = None
+        self._planning: tuple[WalkCommand, Iterator[Gait | None]] | None = None  # a staged plan of `pending`
+        self._planned: Gait | None = None
         self._told_walking = False  # the mode messages said walking since the last stop (walk_stop)
         self.refs: dict[str, FootPose] = {}
         self.targets = joint_vector(stand_pose())
@@ -267,6 +276,7 @@ class BalanceController:
         self.targets = vec.copy()
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
         self.gait, self.pending, self.initialized = None, None, True
+        self._planning = self._planned = None
         self._told_walking = False
         self._leg_blend = 1.0
         self._double_s = self.settings.walk_settle_s  # standing since the reset: a walk may start at once
@@ -346,8 +356,9 @@ class BalanceController:
         if walk is not None:
             self.pending = WalkCommand(*walk)
         if self.gait is None and self.pending is not None:
-            if self.machine.phase == Phase.DOUBLE and self._double_s >= self.settings.walk_settle_s - 1e-9:
-                self._start_walk(self.pending)
+            planned = self._plan_walk(self.pending) if self.machine.phase == Phase.DOUBLE else None
+            if planned is not None and self._double_s >= self.settings.walk_settle_s - 1e-9:
+                self._start_walk(planned)
                 self.pending = None
             else:
                 requested = Mode.DOUBLE
@@ -448,14 +459,29 @@ class BalanceController:
             self.gait.stop(self._k, self.target_stance if self.settings.walk_stop_at_targets else None)
         self.pending = None
 
-    def _start_walk(self, command: WalkCommand) -> None:
-        d = self.qp.data
-        feet = {s: self.refs.get(s, self.feet.pose(d, s)) for s in SIDES}
-        steps = {s: Footstep(s, float(f.position[0]), float(f.position[1]), f.yaw) for s, f in feet.items()}
-        offsets = {s: self.feet.sole_offset(s) for s in SIDES}
-        gait = Gait(steps["left"], steps["right"], command, self.qp.com(), self.ground_z, offsets,
-                    self.settings.dt_s, self.settings.gait)
+    def _plan_walk(self, command: WalkCommand) -> Gait | None:
+        """The gait of ``command`` from the fixed feet and the CoM of this period, or None while it is
+        being planned in stages (one per call: walk_plan_in_stages), or at once otherwise."""
+        if self._planning is None or self._planning[0] is not command:
+            d = self.qp.data
+            feet = {s: self.refs.get(s, self.feet.pose(d, s)) for s in SIDES}
+            steps = {s: Footstep(s, float(f.position[0]), float(f.position[1]), f.yaw) for s, f in feet.items()}
+            offsets = {s: self.feet.sole_offset(s) for s in SIDES}
+            stages = Gait.in_stages(steps["left"], steps["right"], command, self.qp.com(), self.ground_z, offsets,
+                                    self.settings.dt_s, self.settings.gait)
+            self._planning, self._planned = (command, stages), None
+        if self._planned is None:
+            for gait in self._planning[1]:
+                if gait is not None:
+                    self._planned = gait
+                if gait is not None or self.settings.walk_plan_in_stages:
+                    break
+        return self._planned
+
+    def _start_walk(self, gait: Gait) -> None:
+        self._planning = self._planned = None
         if gait.steps:
+            gait.rebase(self.qp.com())  # planned from the CoM of the period its planning began in
             self.gait, self._k = gait, 0
             self.machine.phase = Phase.WALK
 

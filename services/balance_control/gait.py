@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
 from services.balance_control.footsteps import Footstep, FootstepSettings, Stance, WalkCommand, plan_footsteps, wrap
-from services.balance_control.preview import GRAVITY, PreviewSettings, preview_com
+from services.balance_control.preview import GRAVITY, PreviewSettings, preview_com, start_response
 from services.balance_control.support import SIDES, other
 from services.balance_control.transitions import Phase, SwingTarget, TickPlan
+from shared.errors import ModelError
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class GaitSample(NamedTuple):
 
 
 class Gait:
-    """A whole walk, planned at its start and read one period at a time; ``stop`` ends it early.
+    """A whole walk, planned before it starts (at once, or ``in_stages`` and then ``rebase``d to the
+    CoM it starts from) and read one period at a time; ``stop`` ends it early.
 
     Args:
         left, right: the feet's current placements (sole sites) [m, rad].
@@ -87,9 +89,28 @@ class Gait:
         self, left: Footstep, right: Footstep, command: WalkCommand, com: np.ndarray, ground_z: float,
         sole_offset: dict[str, np.ndarray], dt_s: float, settings: GaitSettings = GaitSettings(),
     ) -> None:
+        for _ in self._plan(left, right, command, com, ground_z, sole_offset, dt_s, settings):
+            pass
+
+    @classmethod
+    def in_stages(
+        cls, left: Footstep, right: Footstep, command: WalkCommand, com: np.ndarray, ground_z: float,
+        sole_offset: dict[str, np.ndarray], dt_s: float, settings: GaitSettings = GaitSettings(),
+    ) -> Iterator[Gait | None]:
+        """The plan ``Gait(...)`` makes, one stage per ``next()``: the footsteps, the ZMP layout, the CoM's
+        preview, the swing profiles. Yields None after each stage but the last, then the gait.
+        balance-control runs one stage per control period while a walk waits to start, so that no
+        period carries the whole plan (2-5 ms for 15-51 steps), and ``rebase``s it at the start."""
+        gait = cls.__new__(cls)
+        for _ in gait._plan(left, right, command, com, ground_z, sole_offset, dt_s, settings):
+            yield None
+        yield gait
+
+    def _plan(self, left, right, command, com, ground_z, sole_offset, dt_s, settings) -> Iterator[None]:
         self.settings, self.dt, self.ground_z = settings, dt_s, ground_z
         self.steps = plan_footsteps(left, right, command, settings.footsteps)
         self.com_height = float(com[2])
+        self._model = preview_model(settings, dt_s, self.com_height - ground_z)
         self.stopped_at: int | None = None
         self._start_feet = {"left": left, "right": right}
         self._com0 = np.asarray(com[:2], dtype=float)
@@ -97,12 +118,41 @@ class Gait:
         self._n = {name: max(1, int(round(t / dt_s))) for name, t in
                    (("start", settings.start_s), ("single", settings.single_s), ("double", settings.double_s),
                     ("end", settings.end_s))}
+        yield
         zmp_ref, swing, starts, feet = self._layout(self.steps)
-        traj = preview_com(zmp_ref, self._com0, self._preview())
+        yield
+        traj = preview_com(zmp_ref, self._com0, self._model)
+        yield
         self._set(zmp_ref, swing, starts, feet, traj.position, traj.velocity, traj.zmp)
 
+    def rebase(self, com: np.ndarray) -> None:
+        """Start the plan, not walked yet, from ``com`` (x, y, z) [m] instead of the CoM it was planned from.
+
+        The CoM plan is linear in its start, which enters only the initial state and the start
+        shift's ZMP ramp (from the CoM to the first stance foot), so adding the response to a unit
+        start offset (``start_response``, cached per model) gives the plan ``Gait(..., com, ...)``
+        makes, provided both heights round to the same preview model (``preview_model``): the model
+        is kept, the CoM height reference becomes ``com``'s.
+
+        Raises:
+            ModelError: the gait has been stopped (its plan is no longer the start's) or has no steps
+                (its only ZMP ramp, the end shift, starts from the CoM as well).
+        """
+        if self.stopped_at is not None or not self.steps:
+            raise ModelError("only a gait with steps that has not been stopped can be rebased")
+        delta = np.asarray(com[:2], dtype=float) - self._com0
+        n = self._n["start"]
+        unit = start_response(self._model, n)
+        m = min(len(unit.position), self.length)
+        self.com_xy[:m] += unit.position[:m, None] * delta
+        self.com_vel[:m] += unit.velocity[:m, None] * delta
+        self.zmp[:m] += unit.zmp[:m, None] * delta
+        self.zmp_ref[:n] += (1.0 - np.arange(1, n + 1) / n)[:, None] * delta
+        self._com0 = self._com0 + delta
+        self.com_height = float(com[2])
+
     def _preview(self) -> PreviewSettings:
-        return preview_model(self.settings, self.dt, self.com_height - self.ground_z)
+        return self._model
 
     def _center(self, f: Footstep) -> np.ndarray:
         """The sole centre of a placement (the ZMP target while it stands alone)."""

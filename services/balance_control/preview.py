@@ -15,6 +15,7 @@ ill-conditioned mode basis), the per-period loop is used.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
@@ -156,6 +157,27 @@ def preview_com(
         states = _simulate_modes(loop, s0, ref, ff)
     c2 = g.C[0, 2]
     return ComTrajectory(states[:, 1].copy(), states[:, 2].copy(), states[:, 1] + c2 * states[:, 3])
+
+
+@lru_cache(maxsize=64)
+def start_response(settings: PreviewSettings, n_start: int) -> ComTrajectory:
+    """A walk plan's response, per axis, to a unit offset of the CoM it starts from (``Gait.rebase``).
+
+    The offset enters the initial position (1) and the start shift's ZMP reference, which ramps from
+    the CoM to the first stance foot over n_start periods (1 - (i + 1) / n_start, 0 after). Run until
+    the closed loop's slowest mode has decayed below 1e-16; read-only arrays (cached)."""
+    loop = closed_loop(settings)
+    slowest = float(np.max(np.abs(loop.poles if loop.poles is not None else np.linalg.eigvals(loop.M))))
+    if not slowest < 1.0:
+        raise ModelError(f"the preview-controlled loop is not stable (pole magnitude {slowest:.6f})")
+    tail = int(math.ceil(math.log(1e-16) / math.log(slowest)))
+    ref = np.zeros((n_start + tail, 2))
+    ref[:n_start] = (1.0 - np.arange(1, n_start + 1) / n_start)[:, None]
+    traj = preview_com(ref, np.ones(2), settings)
+    out = ComTrajectory(traj.position[:, 0].copy(), traj.velocity[:, 0].copy(), traj.zmp[:, 0].copy())
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def _simulate_modes(loop: ClosedLoop, s0: np.ndarray, ref: np.ndarray, ff: np.ndarray) -> np.ndarray:

@@ -83,3 +83,15 @@ def feet_frame(period: Period) -> tuple[np.ndarray, float]:
     left, right = period.yaw["left"], period.yaw["right"]
     heading = left + 0.5 * math.atan2(math.sin(right - left), math.cos(right - left))
     return (period.feet["left"][:2] + period.feet["right"][:2]) / 2, heading
+
+
+def start_walk(ctrl: BalanceController, command: WalkCommand, mode: str = "double",
+               targets: Mapping[str, float] | None = None, within: int = 8):
+    """Step ``ctrl`` (kinematically, no physics) until ``command`` has started walking and return its
+    gait: a queued walk is planned one stage per period first (BalanceSettings.walk_plan_in_stages)."""
+    ctrl.step(targets, mode, command)
+    for _ in range(within):
+        if ctrl.gait is not None:
+            return ctrl.gait
+        ctrl.step(targets, mode)
+    raise AssertionError(f"the walk {command} did not start within {within} periods")

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from balance_sim import start_walk
 from services.balance_control.controller import BalanceController
 from services.balance_control.footsteps import Footstep, FootstepSettings, WalkCommand, plan_footsteps, wrap
 from services.balance_control.preview import PreviewSettings, preview_com
@@ -84,8 +85,7 @@ def _stance_soles(ctrl: BalanceController, gait):
 def test_gait_zmp_stays_inside_the_stance_sole_in_every_single_support_period() -> None:
     ctrl = BalanceController()
     ctrl.reset()
-    ctrl.step(None, "double", WalkCommand(0.1, 0.0, 0.3))
-    gait = ctrl.gait
+    gait = start_walk(ctrl, WalkCommand(0.1, 0.0, 0.3))
     sides = gait.swing_side
     checked = 0
     for k0, step, stance, sole in _stance_soles(ctrl, gait):
@@ -142,7 +142,10 @@ def test_arms_follow_their_targets_at_most_walk_arm_speed_while_walking_and_at_f
     arms = [NAO_JOINTS.index(n) for n in ARM_JOINTS]
 
     def arm_rates(ctrl: BalanceController, walk: WalkCommand | None) -> np.ndarray:
-        ctrl.step(goal, "double", walk)
+        if walk is not None:
+            start_walk(ctrl, walk, targets=goal)
+        else:
+            ctrl.step(goal, "double")
         plan = ctrl.gait.tick(ctrl._k) if ctrl.gait is not None else ctrl.machine._double()
         rates, _ = ctrl._objective(plan)  # the joint-rate objective theta_dot_T of eq. 34 for the next period
         return rates[arms]
@@ -260,8 +263,7 @@ def test_a_stopped_walk_lands_its_step_sets_the_feet_side_by_side_and_keeps_the_
     planned, and the ZMP stays inside the stance sole in every single-support period."""
     ctrl = BalanceController()
     ctrl.reset()
-    ctrl.step(None, "double", WalkCommand(0.3, 0.05, 0.6))
-    gait = ctrl.gait
+    gait = start_walk(ctrl, WalkCommand(0.3, 0.05, 0.6))
     planned, planned_len = list(gait.steps), gait.length
     sides = gait.swing_side
     swings = [k for k in range(gait.length) if sides[k] is not None and (k == 0 or sides[k - 1] is None)]
@@ -298,8 +300,7 @@ def test_walk_stop_rule_ends_a_walk_when_the_mode_messages_leave_walking(rule: s
     for leave, expect in stops.items():
         ctrl = BalanceController(BalanceSettings(walk_stop=rule))
         ctrl.reset()
-        ctrl.step(None, "walking", WalkCommand(0.3, 0.0, 0.0))
-        planned = ctrl.gait.length
+        planned = start_walk(ctrl, WalkCommand(0.3, 0.0, 0.0), "walking").length
         for _ in range(30):
             ctrl.step(None, "walking")
         ctrl.step(None, "walking", WalkCommand(0.1, 0.0, 0.0))
@@ -309,7 +310,57 @@ def test_walk_stop_rule_ends_a_walk_when_the_mode_messages_leave_walking(rule: s
         assert (ctrl.gait.length < planned) is expect
     ctrl = BalanceController(BalanceSettings(walk_stop=rule))
     ctrl.reset()
-    ctrl.step(None, "double", WalkCommand(0.3, 0.0, 0.0))
+    start_walk(ctrl, WalkCommand(0.3, 0.0, 0.0))
     for _ in range(30):
         ctrl.step(None, "right")
     assert ctrl.gait.stopped_at is None
+
+
+@pytest.mark.parametrize("command", [WalkCommand(0.99, 0.0, 2.68), WalkCommand(0.45, 0.2, 0.5), WalkCommand(0.0, -0.1, 0.0)])
+def test_a_plan_made_in_stages_and_rebased_is_the_plan_made_from_the_new_com(command: WalkCommand) -> None:
+    """Gait.in_stages yields None after each stage but the last, then the gait; rebase moves the
+    start (the CoM plan is linear in it) and gives what Gait(...) plans from that CoM, to rounding."""
+    from services.balance_control.gait import Gait
+
+    offsets = {"left": np.array([0.01, 0.002, 0.0]), "right": np.array([0.01, -0.002, 0.0])}
+    left, right = Footstep("left", 0.01, 0.05, 0.1), Footstep("right", 0.0, -0.05, 0.1)
+    planned_from, start_from = np.array([0.003, -0.002, 0.2601]), np.array([0.015, 0.009, 0.2603])  # same 1 mm model
+    stages = list(Gait.in_stages(left, right, command, planned_from, 0.0, offsets, 0.01))
+    assert stages[:-1] == [None] * (len(stages) - 1) and len(stages) >= 3
+    gait, direct = stages[-1], Gait(left, right, command, start_from, 0.0, offsets, 0.01)
+    moved = np.abs(gait.com_xy - direct.com_xy).max()
+    assert moved > 0.005, "the two starts must give different plans for the test to mean anything"
+    gait.rebase(start_from)
+    for name in ("com_xy", "com_vel", "zmp", "zmp_ref"):
+        np.testing.assert_allclose(getattr(gait, name), getattr(direct, name), rtol=0, atol=1e-12, err_msg=name)
+    assert gait.com_height == direct.com_height and gait.steps == direct.steps
+    gait.stop(gait.length // 3)
+    with pytest.raises(ModelError, match="rebased"):
+        gait.rebase(planned_from)
+
+
+def test_a_queued_walk_is_planned_over_several_periods_and_starts_from_the_com_of_its_start() -> None:
+    """BalanceSettings.walk_plan_in_stages: the walk starts a few periods after it is queued (not in
+    the period it arrives), its plan begins at the CoM of the period it starts in; off, at once."""
+    from services.balance_control.controller import BalanceSettings
+    from services.balance_control.gait import Gait
+
+    command = WalkCommand(0.3, 0.05, 0.4)
+    goal = {"LShoulderPitch": -0.6, "RShoulderPitch": 0.4}  # arms move while it waits: the CoM moves
+    whole = BalanceController(BalanceSettings(walk_plan_in_stages=False))
+    whole.reset()
+    whole.step(goal, "double", command)
+    assert whole.gait is not None, "planned whole, the walk starts in the period it is queued"
+    staged = BalanceController()
+    staged.reset()
+    periods, queued_at = 0, staged.qp.com()
+    staged.step(goal, "double", command)
+    while staged.gait is None and periods < 10:
+        com = staged.qp.com()  # the pre-solve CoM of the next period, the one the walk may start in
+        staged.step(goal, "double")
+        periods += 1
+    assert staged.gait is not None and periods == 3, f"started after {periods} more periods"
+    assert np.linalg.norm(com[:2] - queued_at[:2]) > 1e-4, "the CoM must move while the walk waits, for the test to mean anything"
+    feet = {s: staged.gait._start_feet[s] for s in ("left", "right")}
+    direct = Gait(feet["left"], feet["right"], command, com, staged.ground_z, staged.gait._offset, 0.01, staged.settings.gait)
+    np.testing.assert_allclose(staged.gait.com_xy, direct.com_xy, rtol=0, atol=1e-12)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from balance_sim import Period, run, stand_with
+from balance_sim import Period, run, stand_with, start_walk
 from services.balance_control.controller import BalanceController, BalanceSettings
 from services.balance_control.footsteps import FootstepSettings, Stance, WalkCommand, clamp_stance, wrap
 from services.simulation.support import signed_distance_inside
@@ -95,8 +95,7 @@ def test_a_stopped_walk_sets_its_last_foot_at_the_targets_stance_or_beside(at_ta
     ctrl = BalanceController(BalanceSettings(walk_stop_at_targets=at_targets))
     ctrl.reset()
     ctrl.targets = joint_vector(STAGGERED)  # the legs are held while walking: only the stop reads them
-    ctrl.step(None, "walking", WalkCommand(0.3, 0.0, 0.0))
-    gait = ctrl.gait
+    gait = start_walk(ctrl, WalkCommand(0.3, 0.0, 0.0), "walking")
     swings = [k for k in range(gait.length) if gait.swing_side[k] is not None and (k == 0 or gait.swing_side[k - 1] is None)]
     while ctrl._k < swings[1] + 10:
         ctrl.step(None, "walking")
