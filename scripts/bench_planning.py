@@ -10,7 +10,9 @@ policy's, every third starting in motion):
 (b) TOPP-RA (toppra 0.6, the alternative the issue names) on the same waypoints: a cubic spline path,
     joint velocity + acceleration constraints, parametrize and sample at 100 Hz;
 (c) one Ruckig state-to-state solve of 6 joints (ANCHORS.md: ≈ 20 µs for 7 joints) for scale.
-The machine is shared, so wall times are noisy; CPU (thread) time is printed beside them.
+The machine is shared, so wall times are noisy; CPU (thread) time is printed beside them. The
+bench runs at trajectory-planning's SCHED_FIFO priority (``--realtime-priority``, the service's
+default; 0 for the normal scheduler), as the service plans (shared/realtime.py).
 Run: .venv/bin/python scripts/bench_planning.py [--cases 300] [--repeats 1] [--toppra-cases 40]
 """
 
@@ -22,8 +24,10 @@ import time
 import numpy as np
 import ruckig
 
+from services.trajectory_planning.contract import Settings as PlanningServiceSettings
 from services.trajectory_planning.limits import jaco2_limits
 from services.trajectory_planning.planner import PlannerSettings, TrajectoryPlanner
+from shared.realtime import set_realtime
 
 CONTINUOUS = np.array([True, False, False, True, True, True])
 
@@ -79,7 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", type=int, default=300, help="waypoint sets for the planner and Ruckig (default 300)")
     parser.add_argument("--toppra-cases", type=int, default=40, help="of those, how many TOPP-RA times (default 40)")
     parser.add_argument("--repeats", type=int, default=1, help="plan every set this many times (default 1)")
+    default_priority = PlanningServiceSettings.model_fields["realtime_priority"].default
+    parser.add_argument("--realtime-priority", type=int, default=default_priority,
+                        help=f"SCHED_FIFO priority to plan at, 0: the normal scheduler (default {default_priority}, the service's)")
     args = parser.parse_args(argv)
+    scheduling = set_realtime(args.realtime_priority, "bench_planning")
     limits = jaco2_limits()
     planners = {"spline": TrajectoryPlanner(limits), "ruckig": TrajectoryPlanner(limits, PlannerSettings(sections="ruckig"))}
     cases = [waypoint_case(seed, limits) for seed in range(args.cases)]
@@ -111,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         w_ms, _, _ = timed(otg.calculate, inp, out)
         one_wall.append(w_ms)
     spline, full = planners["spline"], planners["ruckig"]
+    print(f"scheduling {scheduling['policy']} {scheduling['priority']} (asked {args.realtime_priority})")
     print(f"{args.cases} seeded 20-waypoint sets × {args.repeats} (Jaco2 limits: 36/48 °/s, 1.4 rad/s², 7 rad/s³); "
           f"trajectory duration median {np.median(durations['spline']):.2f} s (Ruckig sections "
           f"{np.median(durations['ruckig']):.2f} s); {spline.fallbacks} of {spline.plans} plans fell back to Ruckig sections")

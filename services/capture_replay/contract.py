@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from services.capture_replay.noise import NoiseSettings
 from services.capture_replay.timing import ReplayTiming
 from shared.contract import Contract, Port
-from shared.settings import ServiceSettings
+from shared.settings import ServiceSettings, realtime_priority
 
 
 class ReplayOptions(BaseModel):
@@ -27,6 +27,8 @@ class ReplayOptions(BaseModel):
 
 class Settings(ServiceSettings):
     """capture-replay settings (CLI flags or MIMIC_* env)."""
+
+    realtime_priority: int = realtime_priority(30)  # SCHED_FIFO: the sensor's clock; a frame is stamped, then sent
 
     file: str | None = Field(None, description="replay this recording at start")
     speed: float = Field(1.0, gt=0, le=100, description="speed factor")

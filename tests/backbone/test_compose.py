@@ -111,7 +111,7 @@ REALTIME = [name for name in sorted(COMPOSE["services"]) if _asks_for_realtime(n
 
 
 def test_the_services_on_the_capture_to_command_path_ask_for_realtime_scheduling():
-    assert {"router-control", "motion-mapping", "balance-control", "simulation-nao"} <= set(REALTIME)
+    assert {"router-control", "capture-replay", "motion-mapping", "balance-control", "simulation-nao"} <= set(REALTIME)
     assert "evaluation" not in REALTIME  # off the latency path: it must not preempt the ones on it
 
 
