@@ -23,7 +23,8 @@ MAX_RENDER_S = 600.0
 class Settings(ServiceSettings):
     """simulation settings (CLI flags or MIMIC_* env); one process simulates one robot."""
 
-    realtime_priority: int = realtime_priority(20)  # SCHED_FIFO: the robot's stand-in: its state closes the control loop
+    realtime_priority: int = realtime_priority(20)  # SCHED_FIFO: the robot's stand-in: its state closes the control loop;
+    # 0 by default in fast pacing, which runs its periods back to back: at SCHED_FIFO it would hold a core
 
     robot: RobotName = Field("nao", description="which robot this instance simulates; names the service simulation-<robot>")
     pacing: Literal["realtime", "fast", "lockstep"] = Field(
@@ -36,6 +37,13 @@ class Settings(ServiceSettings):
     publish_hz: float = Field(100.0, gt=0, le=1000, description="state publishing rate [Hz, simulation time]")
     watchdog_s: float = Field(0.1, gt=0, description="command silence after which the last safe pose is held [s, simulation time]")
     log: Path | None = Field(None, description="write every published state to this MCAP file (the project's recording format)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_realtime_when_unpaced(cls, data: object) -> object:
+        if isinstance(data, dict) and data.get("pacing") == "fast" and "realtime_priority" not in data:
+            return {**data, "realtime_priority": 0}
+        return data
 
     @model_validator(mode="after")
     def _rates(self) -> "Settings":

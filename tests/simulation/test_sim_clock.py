@@ -107,3 +107,13 @@ def test_fast_mode_never_sleeps_and_lockstep_does_not_free_run() -> None:
     assert fast.run(lambda s: None, duration_s=0.2) == 20 and not clock.slept
     with pytest.raises(ValueError, match="lockstep"):
         SimLoop(sim, PacingSettings(mode="lockstep")).run(lambda s: None, duration_s=0.1)
+
+
+def test_fast_pacing_runs_under_the_normal_scheduler_unless_asked() -> None:
+    """Periods back to back at SCHED_FIFO would hold a core from every normal process (shared/realtime.py)."""
+    from services.simulation.contract import Settings
+
+    assert Settings().realtime_priority == 20 and Settings(pacing="lockstep").realtime_priority == 20
+    assert Settings(pacing="fast").realtime_priority == 0
+    assert Settings.from_cli(["--pacing", "fast"]).realtime_priority == 0
+    assert Settings.from_cli(["--pacing", "fast", "--realtime-priority", "7"]).realtime_priority == 7  # asked for
