@@ -13,7 +13,10 @@ acceleration is continuous and its jerk constant per section. Its section times 
 speed limit, are rounded up to whole 10 ms periods (so every waypoint falls exactly on a sample) and
 are stretched, each by its own worst ratio (exact maxima of each cubic: speed at an end or at the
 vertex, √acceleration at the ends, ∛jerk), until every interior section is within the full limits
-(`spline_sections`). The first and the last section are replaced by Ruckig: from the measured state
+(`spline_sections`); after the first stretch a section still over is stretched by its ratio squared
+(`spline_restretch_power`: a section whose jerk hangs on its neighbours' knot velocities crept up by
+the plain ratio in up to 7 solves; 1 000 bench sets: 3.22 → 2.98 solves on average, 3 fallbacks for
+non-convergence → 0, trajectories 0.17 % longer at the median, 1.1 % at most). The first and the last section are replaced by Ruckig: from the measured state
 (which may carry an acceleration the spline ignores, or a speed over a limit that Ruckig brakes) onto
 the spline's state at the first waypoint, and from its state at the second-to-last knot to rest on the
 last waypoint, both time-synchronised across the six joints and rounded up to whole periods. The
@@ -70,6 +73,11 @@ class PlannerSettings:
             section is a Ruckig problem between the spline's pass-through states (also the fallback
             when the spline does not fit the limits, see the module docstring).
         spline_iterations: at most this many stretches of the spline sections towards the full limits.
+        spline_restretch_power: every stretch after the first multiplies a section still over its limits by
+            its ratio to this power. A section's jerk depends on its neighbours' knot velocities, which
+            move as it stretches, so by the plain ratio it converged linearly (a section next to the
+            last: 1.11, 1.07, 1.04, 1.02, 1.01 over 7 solves, the bench's slowest plans); squared
+            it overshoots the few sections still over by a few per cent instead.
         velocity_fraction: in the "ruckig" sections, the pass-through spline keeps |velocity| ≤ this ×
             limit (room for Ruckig); the fractions do not apply to the spline sections.
         acceleration_fraction: … |acceleration| ≤ this × limit.
@@ -84,6 +92,7 @@ class PlannerSettings:
     dt_s: float = 0.01
     sections: str = "spline"
     spline_iterations: int = 8
+    spline_restretch_power: float = 2.0
     velocity_fraction: float = 0.8
     acceleration_fraction: float = 0.6
     jerk_fraction: float = 1.0
@@ -96,8 +105,9 @@ class PlannerSettings:
         fractions = (self.velocity_fraction, self.acceleration_fraction, self.jerk_fraction)
         if not (self.dt_s > 0 and all(0 < f <= 1 for f in fractions) and self.min_section_s > 0):
             raise ValueError(f"PlannerSettings needs dt_s > 0, fractions in (0, 1], min_section_s > 0; got {self}")
-        if self.sections not in ("spline", "ruckig") or self.spline_iterations < 1:
-            raise ValueError(f"PlannerSettings needs sections 'spline' or 'ruckig' and spline_iterations ≥ 1; got {self}")
+        if self.sections not in ("spline", "ruckig") or self.spline_iterations < 1 or self.spline_restretch_power < 1:
+            raise ValueError(f"PlannerSettings needs sections 'spline' or 'ruckig', spline_iterations ≥ 1 and "
+                             f"spline_restretch_power ≥ 1; got {self}")
 
 
 class Trajectory(NamedTuple):
@@ -248,6 +258,7 @@ def spline_sections(points: np.ndarray, v_start: np.ndarray, limits: KinematicLi
     v[:, 0], v[:, -1] = v_start, 0.0
     x = np.empty((3, 6, n))  # δ, m0, m1 per joint and section
     speed = np.empty((3, 6, n))  # |m0|, |m1|, |v at the vertex| per joint and section
+    power = 1.0  # the first stretch by the ratio itself; then by ratio ** spline_restretch_power
     for _ in range(settings.spline_iterations):
         h *= 1.0 / dt
         h -= 1e-9
@@ -280,6 +291,9 @@ def spline_sections(points: np.ndarray, v_start: np.ndarray, limits: KinematicLi
         if _MAX(ratio[1:-1]) <= 1.0:
             return SplineSections(h, v, a, j)
         np.maximum(ratio, 1.0, out=ratio)
+        if power != 1.0:
+            np.power(ratio, power, out=ratio)
+        power = settings.spline_restretch_power
         h = h * ratio
     return None
 

@@ -269,6 +269,38 @@ def test_spline_sections_plan_nearly_every_set_and_take_no_longer_than_ruckig_se
     assert np.median(ratios) <= 1.02
 
 
+def _solves(points: np.ndarray, v0: np.ndarray, power: float) -> int:
+    """Spline solves spline_sections needs for `points` (9: more than the default cap of 8)."""
+    from services.trajectory_planning.planner import spline_sections
+
+    for cap in range(1, 9):
+        if spline_sections(points, v0, SPEC_LIMITS, PlannerSettings(spline_iterations=cap, spline_restretch_power=power)) is not None:
+            return cap
+    return 9
+
+
+def test_restretching_by_the_squared_ratio_takes_fewer_solves_and_barely_longer_trajectories():
+    """PlannerSettings.spline_restretch_power 2 against the plain ratio (1) on the seeded sets: fewer
+    spline solves on average, none over 5 (the plain ratio needs up to 7 or fails to converge), and
+    trajectories at most 1.5 % longer (0.2 % at the median)."""
+    from services.trajectory_planning.validate import validated_path
+
+    plain, squared = (TrajectoryPlanner(SPEC_LIMITS, PlannerSettings(spline_restretch_power=p)) for p in (1.0, 2.0))
+    solves = {1.0: [], 2.0: []}
+    ratios = []
+    for seed in range(300):
+        waypoints, q0, v0 = random_case(seed)
+        path, step = validated_path(waypoints, q0, SPEC_LIMITS, squared.validation)
+        points, _ = squared._merge_duplicates(path, step, v0)
+        for power in solves:
+            solves[power].append(_solves(points, v0, power))
+        ratios.append(squared.plan(waypoints, q0, v0).duration_s / plain.plan(waypoints, q0, v0).duration_s)
+    assert np.mean(solves[2.0]) < np.mean(solves[1.0]) - 0.05, (np.mean(solves[2.0]), np.mean(solves[1.0]))
+    assert max(solves[2.0]) <= 5 < max(solves[1.0]), (max(solves[2.0]), max(solves[1.0]))
+    assert np.median(ratios) <= 1.002 and max(ratios) <= 1.015, (np.median(ratios), max(ratios))
+    assert min(ratios) >= 0.999, "overshooting only lengthens sections"
+
+
 def test_a_spline_section_that_would_cross_a_position_limit_falls_back_to_ruckig_sections():
     """Joint 2 dropping fast onto 47.1° and creeping on beside its 47° limit: the spline through those
     waypoints (within every other limit) dips to 46.93°, so the plan is made with Ruckig sections,
