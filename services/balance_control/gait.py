@@ -42,7 +42,7 @@ LIPM_HEIGHT_STEP_M = 0.001
 
 def preview_model(settings: GaitSettings, dt_s: float, height_m: float) -> PreviewSettings:
     """The preview model of a walk whose CoM starts ``height_m`` over the soles, the height rounded to
-    ``LIPM_HEIGHT_STEP_M``. Its gains (a Riccati solve, ~5 ms) are cached per model; at the measured
+    ``LIPM_HEIGHT_STEP_M``. Its gains (a Riccati solve, 1.7 ms) are cached per model; at the measured
     height itself every walk missed that cache inside the control period that starts it. 0.5 mm of
     ~260 mm moves the pendulum's time constant by 0.1 %."""
     p = settings.preview
@@ -150,9 +150,6 @@ class Gait:
         self.zmp_ref[:n] += (1.0 - np.arange(1, n + 1) / n)[:, None] * delta
         self._com0 = self._com0 + delta
         self.com_height = float(com[2])
-
-    def _preview(self) -> PreviewSettings:
-        return self._model
 
     def _center(self, f: Footstep) -> np.ndarray:
         """The sole centre of a placement (the ZMP target while it stands alone)."""
@@ -265,10 +262,10 @@ class Gait:
             zmp_new, swing_new, starts, feet = self._layout(steps)
             zmp_ref, swing = np.vstack([self.zmp_ref[:k], zmp_new[k:]]), self.swing_side[:k] + swing_new[k:]
         g = GRAVITY
-        zc = self.com_height - self.ground_z
+        zc = self._model.com_height_m  # the plan's cart-table height (its ZMP arrays were made with it)
         acc = (self.com_xy[k] - self.zmp[k]) * g / zc  # the cart-table ZMP is com - zc / g * acc
         err = np.sum(self.zmp[:k] - self.zmp_ref[:k], axis=0)
-        traj = preview_com(zmp_ref[k:], self.com_xy[k], self._preview(), self.com_vel[k], acc, err)
+        traj = preview_com(zmp_ref[k:], self.com_xy[k], self._model, self.com_vel[k], acc, err)
         self.steps = steps
         self._set(zmp_ref, swing, starts, feet, np.vstack([self.com_xy[:k], traj.position]),
                   np.vstack([self.com_vel[:k], traj.velocity]), np.vstack([self.zmp[:k], traj.zmp]))

@@ -269,9 +269,12 @@ def test_a_stopped_walk_lands_its_step_sets_the_feet_side_by_side_and_keeps_the_
     swings = [k for k in range(gait.length) if sides[k] is not None and (k == 0 or sides[k - 1] is None)]
     k = {"start": swings[0] // 2, "swing": swings[1] + 10, "double": swings[2] - 5}[when]
     kept = sum(1 for k0 in swings if k0 <= k)
-    com, zmp_ref = gait.com_xy.copy(), gait.zmp_ref.copy()
+    com, zmp_ref, zmp, vel = gait.com_xy.copy(), gait.zmp_ref.copy(), gait.zmp.copy(), gait.com_vel.copy()
     assert gait.stop(k) and not gait.stop(k + 1), "a walk stops once"
     np.testing.assert_array_equal(gait.com_xy[:k], com[:k])
+    # the re-plan starts from the plan's own state at k (its cart-table height included): no step in the ZMP or speed
+    np.testing.assert_allclose(gait.zmp[k], zmp[k], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(gait.com_vel[k], vel[k], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(gait.zmp_ref[:k], zmp_ref[:k])
     step_dt = np.abs(np.diff(gait.com_xy[k - 5:k + 5], axis=0)).max()
     assert step_dt < 0.003, f"CoM reference jumps {step_dt:.4f} m in a period at the stop"
