@@ -6,7 +6,8 @@ its core — the simulation, evaluation, the recorder — and on the 2-core deve
 waits were most of the latency: capture -> command 12.1 / 12.2 ms median at 30 / 100 Hz replay
 (p99 26.0 / 41.6 ms) while the services' own work, profiled in one process, is ~3.4 ms
 (``scripts/bench_imitation_latency.py``). A SCHED_FIFO thread preempts every SCHED_OTHER thread the
-moment it wakes; a real robot's control stack runs its loops this way (ros2_control, NAOqi's DCM).
+moment it wakes; robot control stacks run their loops this way (ros2_control's controller manager
+asks for SCHED_FIFO 50 where it may).
 ``renice`` was measured and did nothing for these wake-ups.
 
 :func:`set_realtime` switches the *calling* thread; Linux threads inherit the policy of the thread
@@ -51,7 +52,7 @@ def set_realtime(priority: int, who: str = "this service") -> dict[str, object]:
     if priority > 0:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (PermissionError, OSError) as exc:  # EPERM without CAP_SYS_NICE / rtprio; EINVAL on odd kernels
+        except OSError as exc:  # EPERM without CAP_SYS_NICE / rtprio; EINVAL on odd kernels
             report["error"] = f"{type(exc).__name__}: {exc.strerror or exc}"
             log.warning("%s: real-time priority %d not permitted (%s); running under the normal scheduler. "
                         "Grant CAP_SYS_NICE or an rtprio limit (ulimit -r), or set --realtime-priority 0 to ask for none",
