@@ -10,7 +10,11 @@ inputs:
     for a 5 s and a 37 s reference (the DeepMimic clips' longest walk command: 0.99 m and 2.68 rad,
     51 steps);
 (b) `preview_com` itself and a whole `Gait` (footstep plan, ZMP layout, preview) for 0.45 m, 1 m
-    and the 1 m + 2.68 rad walk.
+    and the 1 m + 2.68 rad walk;
+(c) the control periods around a walk's start: `BalanceController.step` with the NAO in MuJoCo in
+    lockstep (outside the timing), a walk queued after 0.5 s of standing, the longest of the
+    periods from its arrival to 10 periods after it starts, planned in stages
+    (`walk_plan_in_stages`, the default) and whole in the period it starts in, interleaved.
 Prints medians and p99 [ms] and the ratios loop / modal.
 """
 
@@ -68,7 +72,39 @@ def main(argv: list[str] | None = None) -> int:
         gait = Gait(left, right, command, com, 0.0, offsets, 0.01)
         ms = timed(lambda: Gait(left, right, command, com, 0.0, offsets, 0.01), args.repeats)
         print(f"  {label:<17} {len(gait.steps):3d} steps, {gait.length * 0.01:5.1f} s: {ms[0]:7.2f} / {ms[1]:7.2f}")
+    print(f"the longest control period around a walk's start, median / max of {max(3, args.repeats // 4)} walks [ms]:")
+    for label, command in (("0.45 m, 0.2 m, 0.5 rad", WalkCommand(0.45, 0.2, 0.5)), ("0.99 m, 2.68 rad", WalkCommand(0.99, 0.0, 2.68))):
+        worst: dict[bool, list[float]] = {True: [], False: []}
+        for _ in range(max(3, args.repeats // 4)):
+            for staged in (True, False):
+                worst[staged].append(_walk_start_ms(command, staged))
+        line = "   ".join(f"{'staged' if k else 'whole'} {np.median(v):6.2f} / {max(v):6.2f}" for k, v in worst.items())
+        print(f"  {label:<22} {line}   whole / staged (median) {np.median(worst[False]) / np.median(worst[True]):4.2f}x")
     return 0
+
+
+def _walk_start_ms(command: WalkCommand, staged: bool) -> float:
+    """The longest BalanceController.step [ms] from the period a walk is queued in to 10 periods after it starts."""
+    from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState
+    from services.simulation.physics import Simulator
+
+    sim, ctrl = Simulator("nao"), BalanceController(BalanceSettings(walk_plan_in_stages=staged))
+    times, started = [], None
+    for k in range(120):
+        snap = sim.snapshot()
+        measured = MeasuredState(dict(zip(snap.names, snap.positions)), snap.base_position, snap.base_quaternion)
+        t0 = time.perf_counter()
+        out = ctrl.step(None, "double", command if k == 50 else None, measured)
+        times.append((time.perf_counter() - t0) * 1e3)
+        if started is None and out.diagnostics.phase == "walk":
+            started = k
+        sim.command(out.names, out.positions, out.velocities)
+        sim.step(0.01)
+        if started is not None and k >= started + 10:
+            break
+    if started is None:
+        raise RuntimeError(f"the walk {command} did not start")
+    return max(times[50:])
 
 
 if __name__ == "__main__":

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import enum
+import math
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from shared.errors import ModelError
+from shared.geometry import convex_hull_ccw
 
 
 class Mode(str, enum.Enum):
@@ -88,10 +89,22 @@ class Polygon(NamedTuple):
 
 
 def polygon_from_points(points: np.ndarray) -> Polygon:
-    """Convex hull of ground points (k, 2) as a Polygon."""
-    hull = ConvexHull(np.asarray(points, dtype=float))
-    eq = hull.equations  # rows (nx, ny, c) with n @ p + c <= 0 inside, n unit outward
-    return Polygon(hull.points[hull.vertices].copy(), eq[:, :2].copy(), -eq[:, 2].copy())
+    """Convex hull of ground points (k, 2) as a Polygon (edges in counter-clockwise order).
+
+    Raises:
+        ModelError: the points span no area (fewer than three off one line).
+    """
+    vertices = convex_hull_ccw(points)
+    if len(vertices) < 3:
+        raise ModelError(f"support polygon of {len(np.atleast_2d(points))} points spans no area: hull {vertices.tolist()}")
+    v = vertices.tolist()  # plain floats for the few edges: numpy's per-call cost outweighed the arithmetic
+    rows = []
+    for (x0, y0), (x1, y1) in zip(v, v[1:] + v[:1]):
+        length = math.hypot(x1 - x0, y1 - y0)
+        nx, ny = (y1 - y0) / length, (x0 - x1) / length  # outward for a counter-clockwise edge
+        rows.append((nx, ny, nx * x0 + ny * y0))
+    table = np.array(rows)
+    return Polygon(vertices, table[:, :2], table[:, 2])
 
 
 class Feet:

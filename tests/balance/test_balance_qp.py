@@ -201,3 +201,25 @@ def test_soft_rows_leave_a_feasible_problem_unchanged() -> None:
     hard = WholeBodyQp(ctrl.model, QpSettings(solver="daqp")).solve(_hardened(problem))
     assert sol.slack.shape == (8,) and sol.slack.max() < 1e-6
     np.testing.assert_allclose(sol.v, hard.v, atol=1e-5)
+
+
+def test_support_polygon_is_the_convex_hull_as_qhull_gives_it_and_refuses_a_degenerate_one():
+    """polygon_from_points (shared.geometry's monotone chain) gives the half-planes scipy's ConvexHull
+    gives, counter-clockwise; collinear or repeated points span no area and are refused."""
+    from scipy.spatial import ConvexHull
+
+    from shared.errors import ModelError
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        points = rng.normal(0.0, 0.05, (int(rng.integers(3, 9)), 2))
+        poly, hull = polygon_from_points(points), ConvexHull(points)
+        assert len(poly.offsets) == len(hull.vertices)
+        probes = rng.normal(0.0, 0.06, (50, 2))
+        ours = np.min(poly.offsets[None, :] - probes @ poly.normals.T, axis=1)
+        theirs = np.min(-hull.equations[None, :, 2] - probes @ hull.equations[:, :2].T, axis=1)
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+        x, y = poly.vertices.T
+        assert np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) > 0, "counter-clockwise"
+    with pytest.raises(ModelError, match="spans no area"):
+        polygon_from_points(np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0.1, 0.0]]))

@@ -1,8 +1,8 @@
 """CoM margin (signed distance of the CoM's ground projection to the support polygon's edge) and falls.
 
-Hand-written hull: the logged polygon may be degenerate (one foot's edge, a single contact point,
-collinear points), where scipy's ConvexHull (qhull) raises; the monotone chain below returns the
-point or segment instead, and the margin of a degenerate polygon is minus the distance to it.
+The logged polygon may be degenerate (one foot's edge, a single contact point, collinear points),
+where scipy's ConvexHull (qhull) raises; shared.geometry's monotone chain returns the point or
+segment instead, and the margin of a degenerate polygon is minus the distance to it.
 """
 
 from __future__ import annotations
@@ -12,28 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from services.evaluation.report.load import RunLog
-
-
-def _cross(u: np.ndarray, v: np.ndarray) -> float:
-    return float(u[0] * v[1] - u[1] * v[0])
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """(H, 2) counter-clockwise hull vertices of (N, 2) points (Andrew's monotone chain; collinear dropped)."""
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
-    if len(pts) <= 2:
-        return pts
-
-    def half(seq):
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2 and _cross(out[-1] - out[-2], p - out[-2]) <= 1e-15:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+from shared.geometry import convex_hull_ccw
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -46,7 +25,7 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 def signed_margin(point, polygon) -> float:
     """Signed distance [m] from ``point`` (x, y) to the edge of the hull of ``polygon`` (N, 2):
     positive inside, negative outside, NaN for an empty polygon (no foot on the ground)."""
-    hull = convex_hull(polygon)
+    hull = convex_hull_ccw(polygon)
     p = np.asarray(point, dtype=float)[:2]
     if len(hull) == 0 or not np.all(np.isfinite(p)):
         return float("nan")
@@ -56,7 +35,7 @@ def signed_margin(point, polygon) -> float:
     dist = min(_segment_distance(p, a, b) for a, b in edges)
     if len(hull) == 2:
         return -dist
-    inside = all(_cross(b - a, p - a) >= 0.0 for a, b in edges)
+    inside = all((b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) >= 0.0 for a, b in edges)
     return dist if inside else -dist
 
 
