@@ -21,6 +21,7 @@ if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from shared import realtime  # noqa: E402
 from shared.cli import main as mimic  # noqa: E402
 from shared.cli.imitate import start_stack  # noqa: E402
 
@@ -73,7 +74,9 @@ def main() -> int:
         if not args.latency_only:
             results[mode] = json.loads((out / mode / "batch.json").read_text())["clips"]
 
-    print("\ncapture -> command latency (balance QP; goal p99 <= 10 ms):")
+    scheduling = ("SCHED_FIFO for the router and the services on the path (shared/realtime.py)" if realtime.permitted(40)
+                  else "NOT permitted here: every service ran under the normal scheduler, see the README's Running the stack")
+    print(f"\ncapture -> command latency (balance QP; goal p99 <= 10 ms; {scheduling}):")
     for label in ("latency_30hz", "latency_100hz"):
         batch = json.loads((out / label / "batch.json").read_text())["clips"]
         for summary in batch.values():

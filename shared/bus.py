@@ -16,6 +16,7 @@ statuses follow it at once; a loaded host schedules the tx thread late).
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import queue
@@ -209,6 +210,7 @@ class Node:
         self._deliveries: list[_Delivery] = []
         self._token: zenoh.LivelinessToken | None = None  # declared by ready(), once every handler exists
         self.scheduling: dict[str, Any] | None = None  # shared.realtime's report, set by service_node
+        self.freeze_gc_on_ready = False  # set by service_node: a service process, not a test or a client
         health_key, schema_key = self.keys.service_health(contract.name), self.keys.service_schema(contract.name)
         self._declare_query(health_key, lambda q: json_reply(q, self.health().model_dump(mode="json"), health_key))
         self._declare_query(schema_key, lambda q: json_reply(q, contract.schema(), schema_key))
@@ -336,6 +338,13 @@ class Node:
         """Declare the liveliness token: the service is listed only once its subscriptions and requests exist,
         so a client that waits for the token can send a request at once."""
         self.status = "ok"
+        if self.freeze_gc_on_ready:
+            # What start-up built (models, solvers, codecs: ~100 000 objects in balance-control) lives as long
+            # as the service: frozen, the collector never walks it again. A full collection of it took
+            # 75-80 ms, a stall of whatever control period it fell in (once in a latency run's 20 s).
+            gc.collect()
+            gc.freeze()
+            self.freeze_gc_on_ready = False
         if self._token is None:
             self._token = self.session.liveliness().declare_token(self.keys.service_token(self.contract.name, self.settings.instance))
         log.info("%s up on %s (root %r)", self.source, self.settings.router, self.settings.root)

@@ -21,13 +21,16 @@ def service_node(contract: Contract, settings: ServiceSettings, *, signals: bool
     """Open a session and a node for ``contract``; stop on SIGINT/SIGTERM; close both on exit.
 
     The scheduling policy is set first (``settings.realtime_priority``), so zenoh's threads, which
-    the session starts, inherit it; the node's health detail reports it under ``scheduling``.
+    the session starts, inherit it; the node's health detail reports it under ``scheduling``. When
+    the service declares itself ready, what it built while starting is frozen out of the garbage
+    collector (``Node.ready``).
     """
     configure_logging(contract.name, settings.log_level)
     scheduling = set_realtime(settings.realtime_priority, contract.name)
     with open_session(settings) as session:
         node = Node(session, contract, settings)
         node.scheduling = scheduling
+        node.freeze_gc_on_ready = True  # Node.ready: start-up's objects leave the garbage collector's reach
         if signals:
             node.handle_signals()
         try:

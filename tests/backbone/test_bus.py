@@ -254,3 +254,23 @@ def test_a_fifo_input_delivers_in_order_and_past_its_bound_drops_the_oldest():
     gate.set()
     delivery.stop()
     assert got == [0, 1, 2, 3, 7, 8, 9, 10, 11]
+
+
+def test_a_service_node_freezes_what_start_up_built_out_of_the_garbage_collector_once_ready(router):
+    """service_node sets freeze_gc_on_ready: Node.ready then moves every live object to the permanent
+    generation (a full collection of balance-control's start-up objects stalled a period for ~80 ms);
+    a plain node (tests, clients) leaves the collector alone."""
+    import gc
+
+    s, node = _node(router)
+    try:
+        gc.unfreeze()
+        node.ready()
+        assert gc.get_freeze_count() == 0, "a plain node must not freeze"
+        node.freeze_gc_on_ready = True
+        node.ready()
+        assert gc.get_freeze_count() > 1000 and not node.freeze_gc_on_ready, "frozen once"
+    finally:
+        gc.unfreeze()
+        node.close()
+        s.close()
