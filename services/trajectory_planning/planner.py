@@ -35,16 +35,20 @@ pass-through states keep 20–40 % room. The spline design costs ~42 % fewer ins
 profiles back into Python (~22 %) become 2 of each. The pass-through states and the spline are
 hand-written because no library supplies a limit-stretched clamped spline with this sampling.
 
-Both ways evaluate the samples in numpy from constant-jerk phases (faster than one `at_time` call per
-sample). The rest is numpy on 6×20 arrays, where each call's overhead outweighs its arithmetic, so
-the code counts calls: joint-major (6, K) layouts (reductions over joints run over the outer axis),
-in-place ufuncs, cheap whole-array guards in validation that fall back to the row-by-row search only
-to name an error, and Python floats for 6-vectors.
+Both ways sample constant-jerk phases (faster than one `at_time` call per sample). The loops —
+checking and unwrapping the waypoints, stretching the spline (its tridiagonal system by the Thomas
+algorithm), integrating Ruckig's phases, sampling — are compiled with numba (`kernels.py`): in numpy,
+on 6×20 arrays, each call's overhead outweighed its arithmetic and a plan took 0.60–0.91 ms (median),
+its p99 over 1 ms when the VM ran slow; compiled, 0.28–0.35 ms, p99 0.45–0.47 ms (1 000 bench sets,
+both versions interleaved in one process: 0.39–0.47×), the same trajectories to 3e-13 and the same
+durations and waypoint samples. `TrajectoryPlanner.warm_up` loads (or, once per install and CPU,
+compiles) them before the service reports ready.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from itertools import chain
 from operator import attrgetter, itemgetter
@@ -52,8 +56,8 @@ from typing import NamedTuple
 
 import numpy as np
 import ruckig
-from scipy.linalg.lapack import dgtsv
 
+from services.trajectory_planning import kernels
 from services.trajectory_planning.limits import KinematicLimits, jaco2_limits
 from services.trajectory_planning.validate import ValidationSettings, validate_state, validated_path
 from shared.errors import SolverError
@@ -153,30 +157,16 @@ _MIN = np.minimum.reduce
 
 def _spline_knot_velocities(h: np.ndarray, delta: np.ndarray, v: np.ndarray) -> None:
     """Fill v[:, 1:-1] with the knot velocities of the C² cubic spline through the knots, clamped to
-    v[:, 0] and v[:, -1] = 0 at the ends; h (K,) are the section times, delta (6, K) the sections' mean
-    slopes (joint-major, so each joint's right-hand side is one contiguous LAPACK column).
+    v[:, 0] and v[:, -1] = 0 at the ends; h (K,) are the section times, delta (6, K) the sections'
+    mean slopes (`kernels._knot_velocities`, the solve the spline sections use).
 
-    Row i: h_i·v[i-1] + 2(h_{i-1} + h_i)·v[i] + h_{i-1}·v[i+1] = 3(h_i·δ_{i-1} + h_{i-1}·δ_i) (de Boor),
-    solved with LAPACK's tridiagonal solver directly, because scipy's solve_banded costs ~30× more
-    for this size. (The end velocity is zero, so its term on the right-hand side vanishes.)
+    Raises:
+        SolverError: a pivot vanished (section times that are not all positive).
     """
-    if len(h) == 1:
-        return
-    hl, hr = h[:-1], h[1:]  # left and right section of interior knots 1..K-1
-    rhs = np.multiply(hr, delta[:, :-1])
-    rhs += hl * delta[:, 1:]
-    rhs *= 3.0
-    rhs[:, 0] -= hr[0] * v[:, 0]
-    diagonal = hl + hr
-    diagonal *= 2.0
-    if len(h) == 2:  # one interior knot: scipy's dgtsv wrapper refuses empty off-diagonals
-        np.divide(rhs[:, 0], diagonal[0], out=v[:, 1])
-        return
-    *_, x, info = dgtsv(hr[1:], diagonal, hl[:-1], rhs.T, overwrite_d=1, overwrite_b=1)
-    if info != 0:
+    n = len(h)
+    if not kernels._knot_velocities(h, delta, v, np.empty(n), np.empty(n)):
         times = np.concatenate([[0.0], np.cumsum(h)])
-        raise SolverError(f"the pass-through spline system is singular (LAPACK dgtsv info={info})", problem=times)
-    v[:, 1:-1] = x.T
+        raise SolverError("the pass-through spline system is singular (a zero pivot)", problem=times)
 
 
 def pass_through_states(
@@ -246,66 +236,19 @@ def spline_sections(points: np.ndarray, v_start: np.ndarray, limits: KinematicLi
     of each cubic: velocity at its vertex, acceleration at its ends), until every interior section
     (all but the first and the last, which Ruckig replaces) is within the limits. The first and last
     sections are stretched too: their times shape the spline's end conditions. Returns None when that
-    takes more than `settings.spline_iterations` spline solves.
+    takes more than `settings.spline_iterations` spline solves. (The loop: `kernels.spline_sections`.)
     """
     inv_v, inv_a, inv_j = _inverse_limits(limits)
-    dt = settings.dt_s
-    pt = points.T
-    d = pt[:, 1:] - pt[:, :-1]
-    n = d.shape[1]
-    h = np.maximum(_MAX(np.abs(d) * inv_v, axis=0), settings.min_section_s)
-    v = np.empty((6, n + 1))
-    v[:, 0], v[:, -1] = v_start, 0.0
-    x = np.empty((3, 6, n))  # δ, m0, m1 per joint and section
-    speed = np.empty((3, 6, n))  # |m0|, |m1|, |v at the vertex| per joint and section
-    power = 1.0  # the first stretch by the ratio itself; then by ratio ** spline_restretch_power
-    for _ in range(settings.spline_iterations):
-        h *= 1.0 / dt
-        h -= 1e-9
-        np.ceil(h, out=h)
-        h *= dt
-        np.divide(d, h, out=x[0])
-        _spline_knot_velocities(h, x[0], v)
-        x[1], x[2] = v[:, :-1], v[:, 1:]
-        # a·h, a_end·h, j·h² of each cubic (start and end acceleration, jerk) in one matrix product
-        y = np.matmul(_SPLINE_COMBINE, x.reshape(3, -1)).reshape(3, 6, n)
-        y[:2] /= h
-        y[2] /= h * h
-        a, a_end, j = y
-        # |v| peaks at an end, or at the vertex of v(τ) = m0 + a·τ + j·τ²/2 when the acceleration
-        # changes sign on the section (a·a_end < 0, so j ≠ 0), where it is m0 − a²/(2j)
-        np.abs(x[1:], out=speed[:2])
-        vertex = speed[2]
-        vertex[...] = 0.0
-        np.divide(a * a, -2.0 * j, out=vertex, where=np.less(a * a_end, 0.0))
-        vertex += x[1]
-        np.abs(vertex, out=vertex)
-        speed *= inv_v
-        ratio = _MAX(speed.reshape(18, n), axis=0)
-        accel = np.abs(y[:2])
-        accel *= inv_a
-        np.maximum(ratio, np.sqrt(_MAX(accel.reshape(12, n), axis=0)), out=ratio)
-        jerk = np.abs(j)
-        jerk *= inv_j
-        np.maximum(ratio, np.cbrt(_MAX(jerk, axis=0)), out=ratio)
-        if _MAX(ratio[1:-1]) <= 1.0:
-            return SplineSections(h, v, a, j)
-        np.maximum(ratio, 1.0, out=ratio)
-        if power != 1.0:
-            np.power(ratio, power, out=ratio)
-        power = settings.spline_restretch_power
-        h = h * ratio
-    return None
-
-
-# Rows: a·h, a_end·h, j·h² of a section's cubic from (δ, m0, m1): 6δ − 4m0 − 2m1, −6δ + 2m0 + 4m1, 6(m0 + m1 − 2δ).
-_SPLINE_COMBINE = np.array([[6.0, -4.0, -2.0], [-6.0, 2.0, 4.0], [-12.0, 6.0, 6.0]])
+    d = np.ascontiguousarray((points[1:] - points[:-1]).T)
+    ok, h, v, a, j = kernels.spline_sections(d, np.asarray(v_start, dtype=np.float64), inv_v, inv_a, inv_j, settings.dt_s,
+                                             settings.min_section_s, settings.spline_iterations, settings.spline_restretch_power)
+    return SplineSections(h, v, a, j) if ok else None
 
 
 @lru_cache(maxsize=32)
 def _inverse_limits(limits: KinematicLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """1 / (velocity, acceleration, jerk limits) as read-only (6, 1) columns, cached per limits object."""
-    out = tuple(1.0 / np.asarray(x, dtype=float)[:, None] for x in (limits.velocity, limits.acceleration, limits.jerk))
+    """1 / (velocity, acceleration, jerk limits) as read-only (6,) arrays, cached per limits object."""
+    out = tuple(1.0 / np.asarray(x, dtype=np.float64) for x in (limits.velocity, limits.acceleration, limits.jerk))
     for array in out:
         array.setflags(write=False)
     return out
@@ -385,6 +328,24 @@ class TrajectoryPlanner:
         sections, v, a = self._sections(points, v, a)
         return self._sample(sections, points, v, a, knot_of)
 
+    def warm_up(self) -> float:
+        """Plan a fixed five-waypoint move both ways (spline sections, and Ruckig sections as the fallback
+        does) so the compiled kernels are loaded — or compiled, the first time on an install — before the
+        first goal; the service calls it before it reports ready. Not counted in `plans` or `fallbacks`.
+        Returns the seconds it took.
+        """
+        started = time.perf_counter()
+        lower, upper = self.limits.position_lower, self.limits.position_upper
+        limited = np.isfinite(lower)
+        centre = np.zeros(6)
+        centre[limited] = 0.5 * (lower[limited] + upper[limited])  # mid-range; continuous joints at 0
+        waypoints = centre + 0.05 * np.arange(1, 6)[:, None] * np.array([1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+        counts = self.plans, self.fallbacks
+        self.plan(waypoints, centre)
+        TrajectoryPlanner(self.limits, replace(self.settings, sections="ruckig"), self.validation).plan(waypoints, centre)
+        self.plans, self.fallbacks = counts
+        return time.perf_counter() - started
+
     def _merge_duplicates(self, points: np.ndarray, step: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Drop waypoints equal to the one before (a zero-length section has no direction to pass with).
 
@@ -437,8 +398,9 @@ class TrajectoryPlanner:
         starts = np.empty(len(sections) + 1)
         starts[0] = 0.0
         np.add.accumulate(np.fromiter(map(_DURATION, sections), np.float64, len(sections)), out=starts[1:])
-        table = self._ruckig_table(sections, points[:-1].T, v[:-1].T, a[:-1].T, starts[:-1])
-        return self._evaluate(table, starts, points[-1], knot_of)
+        table = np.empty((5, 6, 2 + 7 * len(sections)))
+        self._ruckig_phases(sections, points[:-1].T, v[:-1].T, a[:-1].T, starts[:-1], table)
+        return self._evaluate(table, starts, points[-1], knot_of)[0]
 
     def _spline_plan(self, points: np.ndarray, spline: SplineSections, a0: np.ndarray, knot_of: np.ndarray) -> Trajectory | None:
         """Ruckig from the current state onto the spline's second knot, the spline's interior sections, and
@@ -464,43 +426,41 @@ class TrajectoryPlanner:
         np.add.accumulate(spline.h[1:-1], out=knots[2:-1])
         knots[2:-1] += knots[1]
         knots[-1] = knots[-2] + last.duration
+        table = np.empty((5, 6, 2 + 7 + (n - 2) + 7))  # brake, first section, the spline's interior sections, last
         a_start = np.empty((6, 2))
         a_start[:, 0], a_start[:, 1] = a0, acc[:, -1]
-        ruckig_table = self._ruckig_table([first, last], points[[0, -2]].T, v[:, [0, -2]], a_start, knots[[0, -2]])
-        spline_table = np.empty((5, 6, n - 2))  # one constant-jerk phase per interior section
+        self._ruckig_phases([first, last], points[[0, -2]].T, v[:, [0, -2]], a_start, knots[[0, -2]], table, last_at_end=True)
+        spline_table = table[:, :, 9:7 + n]  # one constant-jerk phase per interior section
         spline_table[0] = knots[1:-2]
         spline_table[1] = points[1:-2].T
         spline_table[2] = v[:, 1:-2]
         spline_table[3] = acc[:, 1:-1]
         spline_table[4] = spline.j[:, 1:-1]
-        table = np.concatenate([ruckig_table[:, :, :9], spline_table, ruckig_table[:, :, 9:]], axis=2)
-        trajectory = self._evaluate(table, knots, points[-1], knot_of)
-        q = trajectory.positions.T  # joint-major, contiguous
-        if not (np.less_equal(self._lower, _MIN(q, axis=1)).all() and np.less_equal(_MAX(q, axis=1), self._upper).all()):
+        trajectory, lowest, highest = self._evaluate(table, knots, points[-1], knot_of)
+        if not (np.less_equal(self._lower, lowest).all() and np.less_equal(highest, self._upper).all()):
             return None
         return trajectory
 
-    def _ruckig_table(self, sections: list, p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        """(5, 6, 2 + 7·m) [start, p, v, a, j] per joint and phase, in time order, of m Ruckig sections that
-        start at `starts` (m,) from the states p0, v0, a0 (6, m); the first two phases are the first
-        section's brake (zero-length unless Ruckig brakes).
+    def _ruckig_phases(self, sections: list, p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, starts: np.ndarray,
+                       table: np.ndarray, last_at_end: bool = False) -> None:
+        """Fill `table` (5, 6, W) with [start, p, v, a, j] per joint and phase, in time order, of m Ruckig
+        sections that start at `starts` (m,) from the states p0, v0, a0 (6, m): columns 0–1 the first
+        section's brake (zero-length unless Ruckig brakes), then 7 per section. With `last_at_end` (two
+        sections: the spline plan's ends) the second section takes the table's last 7 columns and the
+        columns between the two are the caller's (the spline's interior sections).
 
         Only the phase durations and jerks are read from Ruckig (iterated in C into one array); the
         state at each phase start is integrated from the section's start state (reading every
-        profile array costs 3× more), phase-major so numpy's cumulative sums run over the outer axis.
+        profile array costs 3× more), in `kernels.integrate_phases`.
         """
         n = len(sections)
         profiles = list(map(_FIRST, map(_PROFILES, sections)))
         tj = np.fromiter(chain.from_iterable(chain.from_iterable(map(_T_J, chain.from_iterable(profiles)))), np.float64, n * 84)
         tj = np.ascontiguousarray(tj.reshape(n, 6, 2, 7).transpose(2, 3, 1, 0))  # (t or j, phase, joint, section)
-        t, jk = tj[0], tj[1]
-        width = 2 + 7 * n
-        table = np.empty((5, 6, width))  # start, p, v, a, j per joint and phase, in time order
         table[:, :, :2] = 0.0  # the brake phases, unless Ruckig brakes
-        lead = None
+        lead = np.zeros(6)
         brakes = list(map(_BRAKE_DURATION, profiles[0]))
         if max(brakes) > 0.0:  # the measured state exceeds a limit: Ruckig brakes first
-            lead = np.zeros(6)
             p0, v0, a0 = p0.copy(), v0.copy(), a0.copy()
             for j, profile in enumerate(profiles[0]):
                 if brakes[j] > 0.0:
@@ -508,66 +468,21 @@ class TrajectoryPlanner:
                     lead[j] = b.duration
                     table[:, j, :2] = [[0.0, b.t[0]], b.p, b.v, b.a, b.j]
                     p0[j, 0], v0[j, 0], a0[j, 0] = profile.p[0], profile.v[0], profile.a[0]
-        # Constant jerk per phase: integrate the start state over the phases with exclusive cumsums.
-        phase = np.empty((5, 7, 6, n))  # start, p, v, a, j
-        jt = jk * t
-        acc = np.add.accumulate(jt, axis=0, out=phase[3])
-        acc += a0
-        acc -= jt
-        dv = t * (acc + 0.5 * jt)
-        vel = np.add.accumulate(dv, axis=0, out=phase[2])
-        vel += v0
-        vel -= dv
-        dp = t * (vel + t * (0.5 * acc + jt / 6.0))
-        pos = np.add.accumulate(dp, axis=0, out=phase[1])
-        pos += p0
-        pos -= dp
-        offset = np.add.accumulate(t, axis=0, out=phase[0])
-        offset -= t
-        if lead is not None:
-            offset[:, :, 0] += lead
-        offset += starts
-        phase[4] = jk
-        table[:, :, 2:].reshape(5, 6, n, 7)[...] = phase.transpose(0, 2, 3, 1)
-        return table
+        columns = np.array([2, table.shape[2] - 7]) if last_at_end else 2 + 7 * np.arange(n)
+        p0, v0, a0 = (np.ascontiguousarray(x, dtype=np.float64) for x in (p0, v0, a0))
+        kernels.integrate_phases(tj[0], tj[1], p0, v0, a0, np.ascontiguousarray(starts, dtype=np.float64), lead, table, columns)
 
-    def _evaluate(self, table: np.ndarray, knots: np.ndarray, end: np.ndarray, knot_of: np.ndarray) -> Trajectory:
-        """Sample a phase table (5, 6, W) on the 100 Hz grid up to knots[-1], vectorised over joints and samples.
-
-        Per joint, the table's rows are repeated onto the samples each phase covers (one np.repeat:
-        samples are uniform, so the phase of each sample follows from the first sample at or after each
-        phase start), and the cubic is evaluated in place into one (3, 6, samples) block.
-        """
+    def _evaluate(self, table: np.ndarray, knots: np.ndarray, end: np.ndarray, knot_of: np.ndarray) -> tuple[Trajectory, np.ndarray, np.ndarray]:
+        """Sample a phase table (5, 6, W) on the 100 Hz grid up to knots[-1] (`kernels.sample`); also each
+        joint's lowest and highest sampled position (6,)."""
         dt = self.settings.dt_s
-        width = table.shape[2]
         n_samples = int(round(float(knots[-1]) / dt)) + 1
+        out = np.empty((3, n_samples, 6))  # position, velocity, acceleration per sample and joint
+        lowest, highest = np.empty(6), np.empty(6)
+        kernels.sample(table, n_samples, dt, np.ascontiguousarray(end, dtype=np.float64), out, lowest, highest)
         times = np.arange(n_samples, dtype=np.float64) * dt
-        first = np.ceil(table[0] / dt - 1e-9)  # phase starts are ≥ 0: no lower clip needed
-        np.minimum(first, n_samples, out=first)
-        bounds = np.empty((6, width + 1), dtype=np.int64)
-        bounds[:, :width] = first
-        bounds[:, 0] = 0
-        bounds[:, width] = n_samples
-        counts = bounds[:, 1:] - bounds[:, :-1]
-        start, pp, vv, aa, jj = np.repeat(table.reshape(5, -1), counts.ravel(), axis=1).reshape(5, 6, n_samples)
-        out = np.empty((3, 6, n_samples))  # position, velocity, acceleration per joint and sample
-        tau = np.subtract(times, start, out=start)
-        tjk = np.multiply(tau, jj, out=jj)
-        np.add(aa, tjk, out=out[2])
-        term = tjk / 2.0
-        term += aa
-        term *= tau
-        np.add(vv, term, out=out[1])
-        np.divide(aa, 2.0, out=term)
-        term += tjk / 6.0
-        term *= tau
-        term += vv
-        term *= tau
-        np.add(pp, term, out=out[0])
-        positions, velocities, accelerations = out[0].T, out[1].T, out[2].T
-        positions[-1], velocities[-1], accelerations[-1] = end, 0.0, 0.0
         knot_sample = np.rint(knots / dt).astype(np.int64)
-        return Trajectory(times, positions, velocities, accelerations, knot_sample[knot_of], dt)
+        return Trajectory(times, out[0], out[1], out[2], knot_sample[knot_of], dt), lowest, highest
 
 
 def plan_trajectory(

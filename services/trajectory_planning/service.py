@@ -61,6 +61,8 @@ class TrajectoryPlanning:
     def __init__(self, node: Node, settings: Settings) -> None:
         self.node, self.settings = node, settings
         self.planner = TrajectoryPlanner(validation=ValidationSettings(max_step_rad=settings.max_step_rad))
+        warm_s = self.planner.warm_up()  # the compiled kernels, before the node reports ready
+        log.info("planner kernels ready in %.2f s", warm_s)
         self.kinematics = Jaco2Kinematics()
         self.settle = SettleSettings(settings.settle_velocity_rad_s, settings.settle_timeout_s)
         self.trajectory = node.publisher("jaco2/trajectory")

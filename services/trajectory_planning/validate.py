@@ -10,6 +10,7 @@ from typing import Literal
 
 import numpy as np
 
+from services.trajectory_planning import kernels
 from services.trajectory_planning.limits import KinematicLimits
 from shared.errors import MimicError
 from shared.robots.jaco2 import JACO2_JOINTS
@@ -206,8 +207,9 @@ def validated_path(
     Raises:
         WaypointError: as `validate_waypoints`.
 
-    Each check is one cheap test of the whole array; only when it fails are the rows searched for
-    the first culprit, so the errors (and their order: non-finite, limits, winding, jump) are as before.
+    The usual case (every check holds, no winding to fit) is `kernels.check_path`, one compiled pass;
+    otherwise each check is one test of the whole array, and only when it fails are the rows searched
+    for the first culprit, so the errors (and their order: non-finite, limits, winding, jump) are as before.
     """
     try:
         w = np.asarray(waypoints, dtype=np.float64)
@@ -216,6 +218,10 @@ def validated_path(
     if w.ndim != 2 or w.shape[1] != 6 or w.shape[0] < 1:
         raise WaypointError("shape", f"waypoints must be N×6 (N ≥ 1, columns {', '.join(JACO2_JOINTS)}); got shape {w.shape}")
     lower, upper, _ = _bounds(limits, settings.limit_tolerance_rad)
+    joint_major, step = np.empty((6, len(w) + 1)), np.empty(len(w))
+    if kernels.check_path(np.ascontiguousarray(w), np.ascontiguousarray(current_position, dtype=np.float64), lower, upper,
+                          limits.continuous, limits.winding_rad, settings.max_start_step_rad, settings.max_step_rad, joint_major, step):
+        return joint_major.T, step  # the usual case, checked and unwrapped in one compiled pass
     if not (np.less_equal(lower, w) & np.less_equal(w, upper)).all():  # NaN and ±inf fail too (finite bounds)
         finite = np.isfinite(w)
         if not np.all(finite):

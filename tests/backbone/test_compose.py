@@ -119,3 +119,15 @@ def test_the_services_on_the_capture_to_command_path_ask_for_realtime_scheduling
 def test_every_container_that_asks_for_realtime_scheduling_may_have_it(name):
     """SCHED_FIFO needs CAP_SYS_NICE inside a container (shared/realtime.py)."""
     assert "SYS_NICE" in COMPOSE["services"][name].get("cap_add", []), f"{name} asks for SCHED_FIFO without CAP_SYS_NICE"
+
+
+def test_the_control_image_compiles_the_planner_kernels_into_a_cache_its_user_owns():
+    text = (ROOT / "docker" / "control.Dockerfile").read_text()
+    env = next(ln for ln in text.splitlines() if ln.startswith("ENV "))
+    cache = dict(item.split("=", 1) for item in env.split()[1:]).get("NUMBA_CACHE_DIR")
+    assert cache and cache.startswith("/opt/mimic/"), "numba must cache in a known folder, not beside site-packages"
+    run = text[text.index("RUN pip install"):]
+    assert "TrajectoryPlanner().warm_up()" in run, "the kernels are compiled at build time"
+    user = next(ln.split()[1] for ln in text.splitlines() if ln.startswith("USER "))
+    assert f'chown -R {user} "$NUMBA_CACHE_DIR"' in run, "the service user must be able to recompile on another CPU"
+    assert run.index("warm_up()") < run.index("chown") < text.index("USER ")
