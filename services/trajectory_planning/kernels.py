@@ -1,12 +1,13 @@
-"""The planner's inner loops, compiled with numba: spline stretching, phase integration, sampling.
+"""The planner's inner loops, compiled with numba: waypoint checks, spline stretching, phase integration, sampling.
 
 Why compiled: a 20-waypoint plan is arithmetic on 6×20 arrays and ~7 000 samples, where numpy's
 per-call overhead (~1 µs a call, ~300 calls a plan) outweighed the arithmetic: the numpy version
 took 0.65–0.90 ms a plan (median) on the 2-core VM, its p99 over the 1 ms goal whenever the VM ran
 slow. The loops are the same algorithms written element by element (`planner.py`'s docstring
-describes them); numba compiles them once per install (``cache=True``: the machine code is kept
-beside this file in ``__pycache__``, or under ``NUMBA_CACHE_DIR``) and the planning service calls
-:func:`warm_up` before it reports ready, so no plan pays the compilation.
+describes them); numba compiles them once per install and CPU (the machine code is cached beside
+this file in ``__pycache__``, or under ``NUMBA_CACHE_DIR``; where neither is writable, once per
+process) and the planning service calls ``TrajectoryPlanner.warm_up`` before it reports ready, so
+no plan pays the compilation.
 
 The tridiagonal system of the clamped spline is solved by the Thomas algorithm: it is strictly
 diagonally dominant (2(h_{i-1} + h_i) against h_i + h_{i-1}), so elimination without pivoting is
@@ -15,15 +16,29 @@ stable and performs the operations LAPACK's dgtsv (which the numpy version calle
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 from numba import njit
 
-_OPTIONS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+log = logging.getLogger("mimic.trajectory-planning")
+_OPTIONS = dict(nogil=True, fastmath=False, error_model="numpy")
 
 
-@njit(**_OPTIONS)
+def _compiled(function):
+    """``njit`` with the machine code cached on disk; where no cache folder is writable (a read-only
+    install without a home, no NUMBA_CACHE_DIR) numba refuses to cache, and the kernel is compiled
+    in each process instead (~4 s at the planner's warm-up), with a warning that says how to avoid it."""
+    try:
+        return njit(cache=True, **_OPTIONS)(function)
+    except RuntimeError as exc:  # numba: "cannot cache function ...: no locator available for file ..."
+        log.warning("planner kernel %s compiles in every process (%s); set NUMBA_CACHE_DIR to a writable folder "
+                    "to compile it once", function.__name__, exc)
+        return njit(cache=False, **_OPTIONS)(function)
+
+
+@_compiled
 def _knot_velocities(h: np.ndarray, delta: np.ndarray, v: np.ndarray, c: np.ndarray, r: np.ndarray) -> bool:
     """v[:, 1:-1] of the C² cubic spline through the knots, clamped to v[:, 0] and v[:, -1] = 0
     (de Boor's row i: h_i·v[i-1] + 2(h_{i-1} + h_i)·v[i] + h_{i-1}·v[i+1] = 3(h_i·δ_{i-1} + h_{i-1}·δ_i)).
@@ -54,7 +69,7 @@ def _knot_velocities(h: np.ndarray, delta: np.ndarray, v: np.ndarray, c: np.ndar
     return True
 
 
-@njit(**_OPTIONS)
+@_compiled
 def spline_sections(d: np.ndarray, v_start: np.ndarray, inv_v: np.ndarray, inv_a: np.ndarray, inv_j: np.ndarray,
                     dt: float, min_section_s: float, iterations: int, power: float):
     """Stretch the clamped spline through knots with deltas d (6, n) until its interior sections are within
@@ -117,7 +132,7 @@ def spline_sections(d: np.ndarray, v_start: np.ndarray, inv_v: np.ndarray, inv_a
     return False, h, v, a, j
 
 
-@njit(**_OPTIONS)
+@_compiled
 def integrate_phases(t: np.ndarray, jk: np.ndarray, p0: np.ndarray, v0: np.ndarray, a0: np.ndarray,
                      starts: np.ndarray, lead: np.ndarray, table: np.ndarray, columns: np.ndarray) -> None:
     """Write m Ruckig sections' constant-jerk phases into the table (5, 6, W) as (start, p, v, a, j) per
@@ -143,7 +158,7 @@ def integrate_phases(t: np.ndarray, jk: np.ndarray, p0: np.ndarray, v0: np.ndarr
                 clock += tq
 
 
-@njit(**_OPTIONS)
+@_compiled
 def sample(table: np.ndarray, n_samples: int, dt: float, end: np.ndarray, out: np.ndarray, lowest: np.ndarray, highest: np.ndarray) -> None:
     """Evaluate the phase table (5, 6, W) on the grid k·dt, k < n_samples, into out (3, n_samples, 6)
     (position, velocity, acceleration); the last sample is `end` at rest. A sample belongs to the last
@@ -177,7 +192,7 @@ def sample(table: np.ndarray, n_samples: int, dt: float, end: np.ndarray, out: n
         highest[k] = max(hi, end[k])
 
 
-@njit(**_OPTIONS)
+@_compiled
 def check_path(w: np.ndarray, start: np.ndarray, lower: np.ndarray, upper: np.ndarray, continuous: np.ndarray,
                winding: float, max_start_step: float, max_step: float, points: np.ndarray, step: np.ndarray) -> bool:
     """The usual case of `validate.validated_path` in one pass: waypoints w (N, 6) within [lower, upper]

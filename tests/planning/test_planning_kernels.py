@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from planning_cases import CONTINUOUS, SPEC_LIMITS, random_case
@@ -11,6 +15,7 @@ from services.trajectory_planning import kernels
 from services.trajectory_planning.planner import PlannerSettings, TrajectoryPlanner
 from services.trajectory_planning.validate import ValidationSettings, unwrap_continuous
 
+ROOT = Path(__file__).resolve().parents[2]
 KERNELS = ("spline_sections", "integrate_phases", "sample", "check_path", "_knot_velocities")
 
 
@@ -101,3 +106,22 @@ def test_warm_up_compiles_every_kernel_for_the_types_a_plan_uses_and_counts_no_p
         TrajectoryPlanner(SPEC_LIMITS, PlannerSettings(sections="ruckig")).plan(list(map(list, waypoints)), q0.tolist(), v0)
     assert {name: len(getattr(kernels, name).signatures) for name in KERNELS} == signatures  # nothing compiled on a goal
     assert planner.plans == 6
+
+
+def test_without_a_writable_cache_folder_the_kernels_compile_per_process_and_say_so(tmp_path):
+    # numba refuses cache=True when none of its cache locators can write; emulate that with a locator list
+    # naming none that applies (a read-only install without a home or NUMBA_CACHE_DIR)
+    code = (
+        "import logging, numba.core.caching as c\n"
+        "c.CacheImpl._locator_classes = []\n"
+        "logging.basicConfig(level=logging.WARNING)\n"
+        "from services.trajectory_planning.planner import TrajectoryPlanner\n"
+        "from services.trajectory_planning import kernels\n"
+        "assert not kernels.sample._cache.__class__.__name__.endswith('FunctionCache')\n"
+        "TrajectoryPlanner().warm_up()\n"
+        "print('planned')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "planned" in done.stdout
+    assert "compiles in every process" in done.stderr and "NUMBA_CACHE_DIR" in done.stderr
