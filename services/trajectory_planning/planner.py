@@ -152,7 +152,6 @@ def _spline_bounds(limits: KinematicLimits, settings: PlannerSettings) -> tuple[
 # section's mean slope and its end velocities — in one matrix product instead of ~20 small ufuncs.
 _COMBINE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.5, -0.25, -0.25], [6.0, -4.0, -2.0], [-6.0, 2.0, 4.0], [-2.0, 1.0, 1.0]])
 _MAX = np.maximum.reduce
-_MIN = np.minimum.reduce
 
 
 def _spline_knot_velocities(h: np.ndarray, delta: np.ndarray, v: np.ndarray) -> None:
@@ -240,7 +239,7 @@ def spline_sections(points: np.ndarray, v_start: np.ndarray, limits: KinematicLi
     """
     inv_v, inv_a, inv_j = _inverse_limits(limits)
     d = np.ascontiguousarray((points[1:] - points[:-1]).T)
-    ok, h, v, a, j = kernels.spline_sections(d, np.asarray(v_start, dtype=np.float64), inv_v, inv_a, inv_j, settings.dt_s,
+    ok, h, v, a, j = kernels.spline_sections(d, np.ascontiguousarray(v_start, dtype=np.float64), inv_v, inv_a, inv_j, settings.dt_s,
                                              settings.min_section_s, settings.spline_iterations, settings.spline_restretch_power)
     return SplineSections(h, v, a, j) if ok else None
 
