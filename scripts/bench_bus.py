@@ -12,9 +12,10 @@ Publisher (this process) -> zenoh router (its own process) -> subscriber (its ow
 * ``inline``: the same, with the consumer called on zenoh's thread (``subscribe(..., inline=True)``,
               what balance-control and the simulation use for their mailbox inputs).
 
-The router runs SCHED_FIFO at its default priority and the subscriber at ``--realtime-priority``
-(default 30, what balance-control and motion-mapping ask for; 0 for the normal scheduler), as
-``mimic up`` runs them (shared/realtime.py); ``--router-realtime-priority 0`` for a normal router.
+The router runs SCHED_FIFO at its default priority, the subscriber at ``--realtime-priority`` and
+the publishing thread at ``--publisher-realtime-priority`` (both default 30, what capture-replay,
+motion-mapping and balance-control ask for; 0 for the normal scheduler), as ``mimic up`` runs them
+(shared/realtime.py); ``--router-realtime-priority 0`` for a normal router.
 Prints p50/p99/p99.9 latency and loss per path and rate, and the ratios of medians to raw.
 Where the typed path's time goes per stage: scripts/bench_codec.py.
 Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
@@ -27,6 +28,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -99,7 +101,8 @@ def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int) -> No
     session.close()
 
 
-def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path, realtime_priority: int) -> tuple[np.ndarray, int]:
+def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path, realtime_priority: int,
+            publisher_priority: int) -> tuple[np.ndarray, int]:
     out = str(tmp / f"{mode}-{rate_hz:g}")
     child = subprocess.Popen([sys.executable, __file__, "--role", "sub", "--endpoint", endpoint, "--mode", mode, "--out", out,
                               "--realtime-priority", str(realtime_priority)])
@@ -107,6 +110,17 @@ def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path,
         time.sleep(0.01)
     time.sleep(0.5)
     n = int(rate_hz * seconds)
+    # on its own thread: SCHED_FIFO applies to the calling thread (and those it starts, zenoh's), so the
+    # main thread, which starts the subscriber processes, stays under the normal scheduler they start from
+    sender = threading.Thread(target=_send, args=(endpoint, mode, rate_hz, n, publisher_priority))
+    sender.start()
+    sender.join()
+    child.wait(30)
+    return np.load(out + ".npy"), n
+
+
+def _send(endpoint: str, mode: str, rate_hz: float, n: int, priority: int) -> None:
+    set_realtime(priority, "bench publisher")  # before the session: zenoh's threads inherit it
     fields = [_frame_fields(i) for i in range(min(n, 64))]
     size = len(SkeletonFrame.build(**fields[0]).model_dump_json())
     with zenoh.open(zenoh_config(endpoint)) as session:
@@ -128,10 +142,9 @@ def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path,
                 pub.send(**fields[i % len(fields)])
         time.sleep(0.3)
         raw_pub.put(STOP)
-        child.wait(30)
+        time.sleep(0.2)  # the subscriber saves and leaves before this session closes
         if mode != "raw":
             node.close()
-    return np.load(out + ".npy"), n
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -140,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", type=float, nargs="*", default=[30.0, 100.0, 500.0])
     parser.add_argument("--realtime-priority", type=int, default=30, help="the subscriber's SCHED_FIFO priority (0: normal)")
     parser.add_argument("--router-realtime-priority", type=int, default=REALTIME_PRIORITY, help="the router's (0: normal)")
+    parser.add_argument("--publisher-realtime-priority", type=int, default=30,
+                        help="the publishing thread's (0: normal); capture-replay, the stack's first publisher, asks for 30")
     parser.add_argument("--role", choices=["main", "sub"], default="main", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
     parser.add_argument("--mode", help=argparse.SUPPRESS)
@@ -159,14 +174,16 @@ def main(argv: list[str] | None = None) -> int:
         wait_for_endpoint(endpoint, 15)
         payload = len(SkeletonFrame.build(**_frame_fields(0)).model_dump_json())
         print(f"one hop through the router ({endpoint}), skeleton frame ≈ {payload} B as JSON; {args.seconds:g} s per rate; "
-              f"SCHED_FIFO priority router {args.router_realtime_priority}, subscriber {args.realtime_priority} "
-              f"({'permitted' if permitted() else 'NOT permitted here: both run under the normal scheduler'})")
+              f"SCHED_FIFO priority router {args.router_realtime_priority}, subscriber {args.realtime_priority}, "
+              f"publisher {args.publisher_realtime_priority} "
+              f"({'permitted' if permitted() else 'NOT permitted here: all run under the normal scheduler'})")
         print(f"{'path':<6}{'rate Hz':>8}{'sent':>7}{'lost %':>8}{'p50 ms':>9}{'p99 ms':>9}{'p99.9 ms':>10}{'max ms':>9}")
         with tempfile.TemporaryDirectory() as tmp:
             medians: dict[tuple[str, float], float] = {}
             for rate in args.rates:
                 for mode in MODES:
-                    lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp), args.realtime_priority)
+                    lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp), args.realtime_priority,
+                                        args.publisher_realtime_priority)
                     ms = lat * 1e3
                     p50, p99, p999 = np.percentile(ms, [50, 99, 99.9]) if len(ms) else (np.nan,) * 3
                     medians[(mode, rate)] = p50
