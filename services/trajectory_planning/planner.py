@@ -338,7 +338,8 @@ class TrajectoryPlanner:
         limited = np.isfinite(lower)
         centre = np.zeros(6)
         centre[limited] = 0.5 * (lower[limited] + upper[limited])  # mid-range; continuous joints at 0
-        waypoints = centre + 0.05 * np.arange(1, 6)[:, None] * np.array([1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+        step = min(0.05, 0.5 * self.validation.max_step_rad, 0.5 * self.validation.max_start_step_rad)  # within any bounds set
+        waypoints = centre + step * np.arange(1, 6)[:, None] * np.array([1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
         counts = self.plans, self.fallbacks
         self.plan(waypoints, centre)
         TrajectoryPlanner(self.limits, replace(self.settings, sections="ruckig"), self.validation).plan(waypoints, centre)

@@ -125,3 +125,8 @@ def test_without_a_writable_cache_folder_the_kernels_compile_per_process_and_say
     assert done.returncode == 0, done.stderr
     assert "planned" in done.stdout
     assert "compiles in every process" in done.stderr and "NUMBA_CACHE_DIR" in done.stderr
+
+
+def test_warm_up_keeps_within_tight_step_bounds():
+    planner = TrajectoryPlanner(SPEC_LIMITS, PlannerSettings(), ValidationSettings(max_step_rad=0.01, max_start_step_rad=0.01))
+    assert planner.warm_up() > 0.0 and planner.plans == 0
