@@ -38,9 +38,9 @@ hand-written because no library supplies a limit-stretched clamped spline with t
 Both ways sample constant-jerk phases (faster than one `at_time` call per sample). The loops —
 checking and unwrapping the waypoints, stretching the spline (its tridiagonal system by the Thomas
 algorithm), integrating Ruckig's phases, sampling — are compiled with numba (`kernels.py`): in numpy,
-on 6×20 arrays, each call's overhead outweighed its arithmetic and a plan took 0.60–0.91 ms (median),
-its p99 over 1 ms when the VM ran slow; compiled, 0.28–0.35 ms, p99 0.45–0.47 ms (1 000 bench sets,
-both versions interleaved in one process: 0.39–0.47×), the same trajectories to 3e-13 and the same
+on 6×20 arrays, each call's overhead outweighed its arithmetic and a plan took 0.53–0.91 ms (median),
+its p99 over 1 ms when the VM ran slow; compiled, 0.22–0.35 ms, p99 0.30–0.47 ms (1 000 bench sets,
+both versions interleaved in one process, three runs: 0.39–0.47×), the same trajectories to 3e-13 and the same
 durations and waypoint samples. `TrajectoryPlanner.warm_up` loads (or, once per install and CPU,
 compiles) them before the service reports ready.
 """
