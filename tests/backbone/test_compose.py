@@ -130,4 +130,4 @@ def test_the_control_image_compiles_the_planner_kernels_into_a_cache_its_user_ow
     assert "TrajectoryPlanner().warm_up()" in run, "the kernels are compiled at build time"
     user = next(ln.split()[1] for ln in text.splitlines() if ln.startswith("USER "))
     assert f'chown -R {user} "$NUMBA_CACHE_DIR"' in run, "the service user must be able to recompile on another CPU"
-    assert run.index("warm_up()") < run.index("chown") < text.index("USER ")
+    assert text.index("warm_up()") < text.index("chown -R") < text.index("USER "), "compiled, then handed over, then the user"
