@@ -78,6 +78,7 @@ services:
     environment:
       <<: *control-env
       MIMIC_METHOD: ${MIMIC_METHOD:-ga_lvvj}
+      MIMIC_UPPER_FRAME_BLEND: ${MIMIC_UPPER_FRAME_BLEND:-1.0}
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "motion-mapping"]}
 
   evaluation:

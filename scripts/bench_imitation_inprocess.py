@@ -1,7 +1,7 @@
 """In-process imitation benchmark: clip -> Kinect noise -> MotionMapper -> BalanceController -> MuJoCo, QP vs bypass.
 
     MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation_inprocess.py [--clips walk kick punch dance_a]
-        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--tilt on|off|both] [--json out.json]
+        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--tilt on|off|both] [--upper-frame-blend B] [--json out.json]
 
 The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
 simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
@@ -63,7 +63,7 @@ from services.capture_replay.noise import NoiseSettings, apply_noise  # noqa: E4
 from services.capture_replay.readers import read_recording  # noqa: E402
 from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
 from services.evaluation.similarity import align_lower_torso, similarity  # noqa: E402
-from services.motion_mapping.mapper import MotionMapper  # noqa: E402
+from services.motion_mapping.mapper import MapperSettings, MotionMapper  # noqa: E402
 from services.motion_mapping.mode_switch import SupportMode  # noqa: E402
 from services.simulation.physics import Simulator  # noqa: E402
 from services.simulation.support import signed_distance_inside  # noqa: E402
@@ -82,10 +82,10 @@ def _within_limits(walk: WalkCommand, limits) -> WalkCommand:
     return walk if worst <= 1.0 else WalkCommand(*(v / worst).tolist())
 
 
-def map_stream(seq, passes: int):
+def map_stream(seq, passes: int, mapper_settings: MapperSettings = MapperSettings()):
     """Map `passes` replays of a sequence frame by frame; per emission: time [s], positions, targets, mode, change,
     walk, torso tilt (roll, pitch) [rad] or None."""
-    mapper = MotionMapper(joint_limits())
+    mapper = MotionMapper(joint_limits(), mapper_settings)
     span = float(seq.times[-1] - seq.times[0]) + float(np.median(np.diff(seq.times)))
     rows = []
     for p in range(passes):
@@ -361,6 +361,9 @@ def main() -> int:
     parser.add_argument("--tilt", choices=("on", "off", "both"), default="on",
                         help="send the person's torso tilt to the balancer (off: no torso task; both: run 'qp' "
                              "with it and 'qp-0' without it, on the same mapped stream)")
+    parser.add_argument("--upper-frame-blend", type=float, default=1.0,
+                        help="motion-mapping's upper_frame_blend: arms and head read this far from the person's lower "
+                             "torso (0) to the upper torso (1, GA-LVVJ)")
     parser.add_argument("--json", default=None, help="write the summaries here")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="override BalanceSettings fields (floats, or strings: walk_stop=off), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
@@ -371,7 +374,8 @@ def main() -> int:
     for clip in args.clips:
         seq = read_recording(f"deepmimic:{clip}")
         noisy = apply_noise(seq, noise, seed=args.seed)
-        rows, clean = map_stream(noisy, args.passes), map_stream(seq, args.passes)
+        mapping = MapperSettings(upper_frame_blend=args.upper_frame_blend)
+        rows, clean = map_stream(noisy, args.passes, mapping), map_stream(seq, args.passes, mapping)
         switches = sum(r[4] is not None for r in rows)
         false = false_switches(rows, clean)
         runs = {}

@@ -27,7 +27,7 @@ from services.evaluation.nao_links import NaoSkeleton, nao_joint_limits, to_came
 from services.evaluation.similarity import base_frames, similarity
 from services.motion_mapping.ga_lvvj import JOINTS, ga_lvvj, ga_lvvj_frame, limits_array
 from services.motion_mapping.head_hands import head_angles
-from services.motion_mapping.mapper import MotionMapper
+from services.motion_mapping.mapper import MapperSettings, MotionMapper
 from shared.skeleton import JOINT_INDEX as J
 from shared.skeleton import SkeletonSequence
 
@@ -186,6 +186,17 @@ def main() -> None:
         t0 = time.perf_counter()
         mapper.map_sequence(seq)
         mapper_us = (time.perf_counter() - t0) / len(P) * 1e6
+        # MotionMapper.step (the service's streaming path) at the seed's frame and with the arms read
+        # half way to the pelvis (upper_frame_blend 0.5), interleaved clip pass by clip pass
+        steppers = {b: MotionMapper(lim, MapperSettings(upper_frame_blend=b)) for b in (1.0, 0.5)}
+        step_us = {b: [] for b in steppers}
+        for _ in range(args.stream_reps):
+            for b, m in steppers.items():
+                m.reset()
+                for k in range(len(P)):
+                    t0 = time.perf_counter_ns()
+                    m.step(P[k], float(seq.times[k]), tracking=seq.tracking[k])
+                    step_us[b].append((time.perf_counter_ns() - t0) / 1e3)
         ga = ga_angles(P, lohi, lim["HeadPitch"])
         s_ga = similarity(P, robot_points(sk, ga))
         n = min(args.ik_frames, len(P))
@@ -194,7 +205,7 @@ def main() -> None:
         ik_t = _ik_run(MinkIK("torso"), P[:n], sk)
         rows.append(dict(clip=name, frames=len(P), p50=np.median(ts), p99=np.percentile(ts, 99), fps=fps, mapper=mapper_us,
                          wbf=float(s_ga.wbf.mean()), llf=float(s_ga.llf.mean()), n=n, sub=(float(s_sub.wbf.mean()), float(s_sub.llf.mean())),
-                         ik_g=ik_g, ik_t=ik_t))
+                         ik_g=ik_g, ik_t=ik_t, step={b: (np.median(v), np.percentile(v, 99)) for b, v in step_us.items()}))
     print(f"source: {', '.join(sorted(sources))}; GA-LVVJ streaming = ga_lvvj_frame per frame ({args.stream_reps} passes), batch = ga_lvvj on {args.batch_frames} frames")
     print("\nGA-LVVJ (whole clip)")
     print(f"{'clip':<9}{'frames':>7}{'p50 us':>8}{'p99 us':>8}{'batch f/s':>11}{'mapper us/f':>12}{'WBF':>7}{'LLF':>7}")
@@ -208,6 +219,11 @@ def main() -> None:
         print(f"{r['clip']:<9}{r['n']:>5d}{r['p50']:>7.1f}{r['sub'][0]:>8.4f}{r['sub'][1]:>8.4f} |{g[0]:>8.0f}{g[3]:>6.1f}{g[1]:>7.4f}{g[2]:>7.4f}"
               f"{g[0] / r['p50']:>6.0f}x |{t[0]:>8.0f}{t[3]:>6.1f}{t[1]:>7.4f}{t[2]:>7.4f}{t[0] / r['p50']:>6.0f}x")
     print("us = median time per frame; ratio = IK median / GA-LVVJ streaming median; steps = mean IK iterations per frame.")
+    print("\nMotionMapper.step per frame (angles, holds, mode, locomotion; interleaved): upper_frame_blend 1 (seed) vs 0.5")
+    print(f"{'clip':<9}{'1: p50 us':>11}{'p99 us':>8}{'0.5: p50 us':>13}{'p99 us':>8}{'ratio p50':>11}")
+    for r in rows:
+        (a50, a99), (b50, b99) = r["step"][1.0], r["step"][0.5]
+        print(f"{r['clip']:<9}{a50:>11.1f}{a99:>8.1f}{b50:>13.1f}{b99:>8.1f}{b50 / a50:>10.2f}x")
 
 
 if __name__ == "__main__":

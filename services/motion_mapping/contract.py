@@ -16,6 +16,10 @@ class Settings(ServiceSettings):
     realtime_priority: int = realtime_priority(30)  # SCHED_FIFO: every skeleton frame is on the capture -> command path
 
     method: Literal["ga_lvvj", "euler"] = Field("ga_lvvj", description="mapping method: seed 2's GA-LVVJ or seed 1's Euler mapping")
+    upper_frame_blend: float = Field(
+        1.0, ge=0.0, le=1.0,
+        description="GA-LVVJ: read the arms and the head in a frame this far from the person's lower torso (0: arm "
+                    "directions as seen from the ground, best WBF) to the upper torso (1: seed 2, best LLF)")
     use_contacts: bool = Field(True, description="drive the support mode by FSR foot contacts when the recording has them")
     contacts_max_age_s: float = Field(0.2, gt=0, description="foot contacts older than this are ignored [s]")
     mode_period_s: float = Field(1.0, gt=0, description="republish the current mode at least this often [s]")

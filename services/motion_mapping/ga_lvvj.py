@@ -149,9 +149,11 @@ def _leg(P, h_i, k_i, a_i, sgn, fold, xp):
     return roll, pitch, knee
 
 
-def _core(P, wrap, fold, xp):
-    lp, lr, ly, le = _arm(P, _SHL, _ELL, _WRL, 1.0, wrap, xp)
-    rp, rr, ry, re = _arm(P, _SHR, _ELR, _WRR, -1.0, wrap, xp)
+def _core(P, wrap, fold, xp, A=None):
+    """All 14 angles; the arms from the points ``A`` when given (upper_frame.reframe_upper), else from ``P``."""
+    A = P if A is None else A
+    lp, lr, ly, le = _arm(A, _SHL, _ELL, _WRL, 1.0, wrap, xp)
+    rp, rr, ry, re = _arm(A, _SHR, _ELR, _WRR, -1.0, wrap, xp)
     lhr, lhp, lk = _leg(P, _HIL, _KNL, _ANL, 1.0, fold, xp)
     rhr, rhp, rk = _leg(P, _HIR, _KNR, _ANR, -1.0, fold, xp)
     return (lp, lr, ly, le, rp, -rr, -ry, -re, lhr, lhp, lk, -rhr, rhp, rk)
@@ -170,18 +172,21 @@ def limits_array(limits: dict[str, tuple[float, float]]) -> tuple[np.ndarray, np
 
 
 def ga_lvvj_frame(
-    positions, limits: tuple[np.ndarray, np.ndarray] | None = None, settings: GaLvvjSettings = GaLvvjSettings()
+    positions, limits: tuple[np.ndarray, np.ndarray] | None = None, settings: GaLvvjSettings = GaLvvjSettings(),
+    arm_positions=None,
 ) -> list[float]:
     """GA-LVVJ angles of one frame (streaming path on Python floats).
 
     Args:
         positions: (25, 3) Kinect camera-frame points [m] (array or nested list).
         limits: (lo, hi) in ``JOINTS`` order [rad] (see ``limits_array``); None = unclamped.
+        arm_positions: (25, 3) points the arms are read from instead (upper_frame.reframe_upper).
     Returns:
         14 angles [rad] in ``JOINTS`` order.
     """
     P = positions.tolist() if isinstance(positions, np.ndarray) else positions
-    out = _core(P, settings.elbow_yaw_wrap, settings.fold_hip, _SCALAR)
+    A = arm_positions.tolist() if isinstance(arm_positions, np.ndarray) else arm_positions
+    out = _core(P, settings.elbow_yaw_wrap, settings.fold_hip, _SCALAR, A)
     if limits is None:
         return list(out)
     lo, hi = limits
@@ -189,13 +194,15 @@ def ga_lvvj_frame(
 
 
 def ga_lvvj(
-    positions: np.ndarray, limits: tuple[np.ndarray, np.ndarray] | None = None, settings: GaLvvjSettings = GaLvvjSettings()
+    positions: np.ndarray, limits: tuple[np.ndarray, np.ndarray] | None = None, settings: GaLvvjSettings = GaLvvjSettings(),
+    arm_positions: np.ndarray | None = None,
 ) -> np.ndarray:
     """GA-LVVJ angles of any number of frames at once (vectorised path, same equations).
 
     Args:
         positions: (..., 25, 3) Kinect camera-frame points [m].
         limits: (lo, hi) in ``JOINTS`` order [rad]; None = unclamped.
+        arm_positions: points of the same shape the arms are read from instead (upper_frame.reframe_upper).
     Returns:
         (..., 14) angles [rad] in ``JOINTS`` order.
     Raises:
@@ -206,7 +213,13 @@ def ga_lvvj(
         raise ValueError(f"positions must be (..., 25, 3) Kinect points, got {positions.shape}")
     lead = positions.shape[:-2]
     P = np.ascontiguousarray(np.moveaxis(positions.reshape(-1, 25, 3), 0, -1))  # (25, 3, N)
-    out = np.stack(_core(P, settings.elbow_yaw_wrap, settings.fold_hip, _ARRAY), axis=-1)
+    A = None
+    if arm_positions is not None:
+        arm_positions = np.asarray(arm_positions, dtype=np.float64)
+        if arm_positions.shape != positions.shape:
+            raise ValueError(f"arm_positions must have the shape of positions {positions.shape}, got {arm_positions.shape}")
+        A = np.ascontiguousarray(np.moveaxis(arm_positions.reshape(-1, 25, 3), 0, -1))
+    out = np.stack(_core(P, settings.elbow_yaw_wrap, settings.fold_hip, _ARRAY, A), axis=-1)
     if limits is not None:
         np.clip(out, limits[0], limits[1], out=out)
     return out.reshape(*lead, len(JOINTS))

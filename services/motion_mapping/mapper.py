@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from services.motion_mapping import euler, ga_lvvj, head_hands
+from services.motion_mapping import euler, ga_lvvj, head_hands, upper_frame
 from services.motion_mapping.circle_limits import CircleLimits
 from services.motion_mapping.locomotion import LocomotionLoop, LocomotionStep
 from services.motion_mapping.mode_switch import ModeChange, ModeSwitch, ModeSwitchSettings, SupportMode
@@ -49,6 +49,9 @@ _EULER_COLS = np.array([_T[j] for j in euler.JOINTS])
 CIRCLE_JOINTS = ("LShoulderPitch", "LElbowYaw", "RShoulderPitch", "RElbowYaw", "LHipRoll", "RHipRoll")
 _CIRCLE_COLS = np.array([_T[j] for j in CIRCLE_JOINTS])
 _MODE_PTS = np.array([JOINT_INDEX[p] for p in ("SpineBase", "HipLeft", "HipRight", "FootLeft", "FootRight")])
+#: chains read in upper_frame's blended frame, and the lower-torso points that frame then needs too
+_REFRAMED = ("left_arm", "right_arm", "head")
+_LOWER_TORSO_PTS = [JOINT_INDEX[p] for p in ("SpineBase", "SpineMid", "HipLeft", "HipRight")]
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,11 @@ class MapperSettings:
     method: "ga_lvvj" (seed 2) or "euler" (seed 1).
     min_tracking: the least TrackingState a point needs to be used (INFERRED by default).
     up: the vertical in the skeleton's frame (Kinect camera: y).
+    upper_frame_blend: GA-LVVJ only: the frame the arms and the head are read in, this far from the
+        person's lower torso (0) to the upper torso (1, seed 2's GA-LVVJ); see upper_frame. 1 makes
+        the arms follow the chest (best LLF), 0 the pelvis the NAO's rigid torso follows (arm
+        directions as seen from the ground: best WBF). Below 1 the arm and head chains also need
+        SpineBase and both hips tracked.
     """
 
     method: str = "ga_lvvj"
@@ -64,10 +72,16 @@ class MapperSettings:
     up: tuple[float, float, float] = (0.0, 1.0, 0.0)
     ga: ga_lvvj.GaLvvjSettings = ga_lvvj.GaLvvjSettings()
     mode: ModeSwitchSettings = field(default_factory=ModeSwitchSettings)
+    upper_frame_blend: float = 1.0
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown mapping method {self.method!r}; valid: {', '.join(METHODS)}")
+        if not 0.0 <= self.upper_frame_blend <= 1.0:
+            raise ValueError(f"upper_frame_blend must lie in [0, 1], got {self.upper_frame_blend}")
+        if self.method != "ga_lvvj" and self.upper_frame_blend != 1.0:
+            raise ValueError("upper_frame_blend applies to the GA-LVVJ mapping only (the Euler mapping reads every "
+                             "link in the hip-line frame already)")
 
 
 class FrameTargets(NamedTuple):
@@ -147,6 +161,11 @@ class MotionMapper:
             self._lo_raw[_CIRCLE_COLS], self._hi_raw[_CIRCLE_COLS] = -np.inf, np.inf
             self._circle = CircleLimits(self._lo[_CIRCLE_COLS], self._hi[_CIRCLE_COLS])
         self._lohi_raw = (self._lo_raw[:14], self._hi_raw[:14])
+        self._blend = settings.upper_frame_blend
+        self._chain_pts = _CHAIN_PTS.copy()
+        if self._blend != 1.0:
+            for name in _REFRAMED:
+                self._chain_pts[CHAIN_NAMES.index(name), _LOWER_TORSO_PTS] = True
         self.reset()
 
     def reset(self) -> None:
@@ -162,14 +181,17 @@ class MotionMapper:
         """(..., J) mapped targets (hands NaN: set from hand states) for (..., 25, 3) points."""
         lead = positions.shape[:-2]
         out = np.full(lead + (len(TARGET_JOINTS),), np.nan)
+        upper = positions
         if self.settings.method == "ga_lvvj":
+            upper = upper_frame.reframe_upper(positions, self._blend) if self._blend != 1.0 else None
             if positions.ndim == 2:
-                out[:14] = ga_lvvj.ga_lvvj_frame(positions, self._lohi_raw, self.settings.ga)
+                out[:14] = ga_lvvj.ga_lvvj_frame(positions, self._lohi_raw, self.settings.ga, upper)
             else:
-                out[..., :14] = ga_lvvj.ga_lvvj(positions, self._lohi_raw, self.settings.ga)
+                out[..., :14] = ga_lvvj.ga_lvvj(positions, self._lohi_raw, self.settings.ga, upper)
+            upper = positions if upper is None else upper
         else:
             out[..., _EULER_COLS] = euler.euler_angles(positions, self.settings.up)
-        out[..., _T["HeadYaw"]], out[..., _T["HeadPitch"]] = head_hands.head_angles(positions, face)
+        out[..., _T["HeadYaw"]], out[..., _T["HeadPitch"]] = head_hands.head_angles(upper, face)
         out[..., _T["LWristYaw"]], out[..., _T["RWristYaw"]] = head_hands.wrist_yaw(positions)
         if self.settings.method == "euler":
             keep = np.ones(len(TARGET_JOINTS), dtype=bool)
@@ -184,8 +206,14 @@ class MotionMapper:
         if self.settings.method != "ga_lvvj" or face is not None:
             return self._raw(positions, face)
         P = positions.tolist()
-        row = ga_lvvj.ga_lvvj_frame(P, self._lohi_raw, self.settings.ga)
-        pitch, lw, rw = head_hands.head_pitch_wrist_yaw_frame(P)
+        if self._blend != 1.0:
+            A = upper_frame.reframe_upper_frame(P, self._blend)
+            row = ga_lvvj.ga_lvvj_frame(P, self._lohi_raw, self.settings.ga, A)
+            pitch = head_hands.head_pitch_wrist_yaw_frame(A)[0]
+            _, lw, rw = head_hands.head_pitch_wrist_yaw_frame(P)
+        else:
+            row = ga_lvvj.ga_lvvj_frame(P, self._lohi_raw, self.settings.ga)
+            pitch, lw, rw = head_hands.head_pitch_wrist_yaw_frame(P)
         return np.clip(np.array(row + [0.0, pitch, lw, rw, np.nan, np.nan]), self._lo_raw, self._hi_raw)
 
     def _valid(self, positions: np.ndarray, tracking: np.ndarray | None) -> np.ndarray:
@@ -198,7 +226,7 @@ class MotionMapper:
     # -- the sequential part, shared by both paths -----------------------------------------------
     def _advance(self, raw, point_ok, positions, time_s, hands, contacts) -> FrameTargets:
         bad_pt = ~point_ok
-        chain_ok = ~((_CHAIN_PTS & bad_pt).any(axis=1) | (_CHAIN_MASK & np.isnan(raw)).any(axis=1))
+        chain_ok = ~((self._chain_pts & bad_pt).any(axis=1) | (_CHAIN_MASK & np.isnan(raw)).any(axis=1))
         fresh = _CHAIN_MASK[chain_ok].any(axis=0)
         if self._circle is not None:  # held chains are neither limited nor remembered (NaN)
             raw = raw.copy()

@@ -75,3 +75,29 @@ def test_garbage_and_wrong_schema_are_rejected_and_the_service_keeps_mapping(ses
     assert health["rejected"]["mimic/capture/skeleton"] == 2
     assert any("finite" in r for r in health["last_rejections"])
     assert svc.proc.poll() is None
+
+
+def test_the_upper_frame_blend_flag_reads_the_arms_in_the_pelvis_frame(session, start_service, collect):
+    """--upper-frame-blend 0: a person whose chest is turned against the pelvis gets the arm angles
+    the in-process mapper gives at blend 0, not the seed's (which equal POSE, read off the chest)."""
+    from scipy.spatial.transform import Rotation
+
+    from services.motion_mapping.mapper import MapperSettings, MotionMapper
+    from shared.robots.nao import joint_limits
+    from shared.skeleton import JOINT_INDEX as J
+
+    points = to_camera(NaoSkeleton.default().pose(POSE))
+    chest = [J[n] for n in ("SpineShoulder", "Neck", "Head")] + [
+        J[p + s] for s in ("Left", "Right") for p in ("Shoulder", "Elbow", "Wrist", "Hand", "HandTip", "Thumb")]
+    pivot = points[J["SpineMid"]]
+    points[chest] = (points[chest] - pivot) @ Rotation.from_rotvec([0.0, 0.4, 0.0]).as_matrix().T + pivot
+    expected = MotionMapper(joint_limits(), MapperSettings(upper_frame_blend=0.0)).step(points, 0.0).angles
+    start_service(*SERVICE, "--upper-frame-blend", "0")
+    targets = collect("mimic/nao/targets")
+    pub = session.declare_publisher("mimic/capture/skeleton")
+    time.sleep(0.3)
+    pub.put(_frame(0, points))
+    angles = codec.decode(targets.wait_for(1)[0][1], JointTargets).as_dict()
+    for joint in POSE:
+        assert math.isclose(angles[joint], expected[joint], abs_tol=1e-9), (joint, angles[joint], expected[joint])
+    assert max(abs(angles[j] - POSE[j]) for j in POSE) > 0.1, "the seed's mapping would have given POSE"
