@@ -181,14 +181,12 @@ class MotionMapper:
         """(..., J) mapped targets (hands NaN: set from hand states) for (..., 25, 3) points."""
         lead = positions.shape[:-2]
         out = np.full(lead + (len(TARGET_JOINTS),), np.nan)
-        upper = positions
+        upper = upper_frame.reframe_upper(positions, self._blend)  # the points arms and head are read from
         if self.settings.method == "ga_lvvj":
-            upper = upper_frame.reframe_upper(positions, self._blend) if self._blend != 1.0 else None
             if positions.ndim == 2:
                 out[:14] = ga_lvvj.ga_lvvj_frame(positions, self._lohi_raw, self.settings.ga, upper)
             else:
                 out[..., :14] = ga_lvvj.ga_lvvj(positions, self._lohi_raw, self.settings.ga, upper)
-            upper = positions if upper is None else upper
         else:
             out[..., _EULER_COLS] = euler.euler_angles(positions, self.settings.up)
         out[..., _T["HeadYaw"]], out[..., _T["HeadPitch"]] = head_hands.head_angles(upper, face)
