@@ -28,6 +28,7 @@ class MotionMapping:
     def __init__(self, node: Node, settings: Settings) -> None:
         self.node, self.settings = node, settings
         self.mapper = MotionMapper(nao.joint_limits(), MapperSettings(method=settings.method, upper_frame_blend=settings.upper_frame_blend))
+        node.detail["mapping"] = {"method": settings.method, "upper_frame_blend": settings.upper_frame_blend}
         self.targets = node.publisher("nao/targets")
         self.mode = node.publisher("nao/mode")
         self.walk = node.publisher("nao/walk")
