@@ -4,7 +4,8 @@ GA-LVVJ (seed 2 eqs. 2-14) reads each arm in the side's upper-torso frame (V12, 
 in the frame of both shoulders, so the angles reproduce the arms *relative to the chest*. The NAO
 has no spine: one rigid torso carries its hips and shoulders, and the balancer turns it to the
 person's lower-torso (pelvis) tilt (torso.py). When the person's chest twists or bends against the
-pelvis (a dance: median 20-30 degrees in the dance_a clip), arms mapped relative to the chest point
+pelvis (the angle between the two frames: median 34 degrees in the dance_a clip, 36 in kick, 20 in
+punch, 3.6 in walk), arms mapped relative to the chest point
 elsewhere than the person's as seen from the ground, which the whole-body-focused similarity (WBF,
 seed 2 §6.1: links in the ground-standing hip frame) counts against the robot, while the
 local-link one (LLF, §6.2: each link in its mother link's frame) is what GA-LVVJ maximises.
@@ -24,7 +25,7 @@ upper frame scaled along its own axis (Rodrigues, a geodesic: 0.5 is the half-wa
 No library is used for this: scipy's Rotation costs more than the mapping itself per frame. The
 numpy version (``reframe_upper``) works on a whole recording; the streaming path has the same
 equations on Python floats (``reframe_upper_frame``), since numpy's per-call overhead on 3x3
-matrices made one frame cost ~400 us (the seed mapping ~220 us in this mapper).
+matrices made a frame's mapping cost ~620 us instead of the seed's ~220 us.
 """
 
 from __future__ import annotations
