@@ -76,7 +76,9 @@ def _power(r: np.ndarray, t: float) -> np.ndarray:
     angle = np.arccos(cos)
     skew = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], axis=-1)
     sin = np.sin(angle)
-    # the axis from the skew part; at angle ~ 0 any axis will do (the rotation is ~ identity)
+    # the axis from the skew part; at angle ~ 0 any axis will do (the rotation is ~ identity). At ~ pi
+    # the skew part vanishes too and the axis is lost: a chest turned half round against the pelvis
+    # is not a human pose (the four clips stay within 44 degrees)
     axis = np.where((sin > 1e-9)[..., None], skew / np.maximum(2.0 * sin, 1e-300)[..., None], np.array([0.0, 0.0, 1.0]))
     axis = _unit(axis)
     a = t * angle
