@@ -208,6 +208,8 @@ class MotionMapper:
             A = upper_frame.reframe_upper_frame(P, self._blend)
             row = ga_lvvj.ga_lvvj_frame(P, self._lohi_raw, self.settings.ga, A)
             pitch = head_hands.head_pitch_wrist_yaw_frame(A)[0]
+            # the wrists from the real points: A's arms are only moved (same yaw), but NaN when the
+            # lower torso is degenerate, which must not hold the wrists (their chain has no hip points)
             _, lw, rw = head_hands.head_pitch_wrist_yaw_frame(P)
         else:
             row = ga_lvvj.ga_lvvj_frame(P, self._lohi_raw, self.settings.ga)

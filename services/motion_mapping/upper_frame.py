@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from services.motion_mapping.head_hands import torso_axes
 from shared.skeleton import JOINT_INDEX as J
 
 _SB, _SM, _SS = J["SpineBase"], J["SpineMid"], J["SpineShoulder"]
@@ -61,8 +62,8 @@ def _frame(left: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 
 def upper_torso_frame(points: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) columns X, Y, Z of the upper torso of (..., 25, 3) points."""
-    return _frame(points[..., _SL, :] - points[..., _SR, :], points[..., _SS, :] - points[..., _SM, :])
+    """(..., 3, 3) columns X, Y, Z of the upper torso of (..., 25, 3) points (head_hands.torso_axes)."""
+    return np.stack(torso_axes(points), axis=-1)
 
 
 def lower_torso_frame(points: np.ndarray) -> np.ndarray:

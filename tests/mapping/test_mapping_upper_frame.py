@@ -46,12 +46,19 @@ def _arm_angles(mapper: MotionMapper, person: np.ndarray) -> dict[str, float]:
     return {k: v for k, v in mapper.step(person, 0.0).angles.items() if k in ARMS}
 
 
-def test_blend_one_is_the_seed_mapping_bit_for_bit(skel) -> None:
+def test_the_blended_path_tends_to_the_seed_mapping_at_one() -> None:
+    """Blend 1 skips the reframing; a blend a hair below 1 runs it (both paths, stream and batch) and
+    must land on the seed's angles, so the two code paths agree where they meet."""
     seq = read_recording("deepmimic:dance_a")
+    assert np.array_equal(reframe_upper(seq.positions, 1.0), seq.positions)
     seed = MotionMapper(joint_limits()).map_sequence(seq)
-    one = MotionMapper(joint_limits(), MapperSettings(upper_frame_blend=1.0)).map_sequence(seq)
-    assert np.array_equal(seed.angles, one.angles)
-    assert reframe_upper(seq.positions, 1.0) is not None and np.array_equal(reframe_upper(seq.positions, 1.0), seq.positions)
+    near = MotionMapper(joint_limits(), MapperSettings(upper_frame_blend=1.0 - 1e-9)).map_sequence(seq)
+    assert np.allclose(near.angles, seed.angles, atol=1e-6)
+    stream_seed, stream_near = MotionMapper(joint_limits()), MotionMapper(joint_limits(), MapperSettings(upper_frame_blend=1.0 - 1e-9))
+    for k in range(len(seq)):
+        a = stream_seed.step(seq.positions[k], float(seq.times[k]), tracking=seq.tracking[k]).angles
+        b = stream_near.step(seq.positions[k], float(seq.times[k]), tracking=seq.tracking[k]).angles
+        assert a == pytest.approx(b, abs=1e-6)
 
 
 def test_an_untwisted_person_maps_the_same_at_any_blend(skel) -> None:
