@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -10,7 +11,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance
+from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance, compose, within_limits
 from services.balance_control.gait import Gait, GaitSettings, preview_model
 from services.balance_control.preview import closed_loop
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, rotation_error
@@ -65,8 +66,15 @@ class BalanceSettings:
     on dance_a at noise seeds 0, 1 and 2, scripts/bench_imitation_inprocess.py);
     walk_settle_s: a queued walk starts once the robot has stood in double support this long [s]
     (a walk started in the period the free foot touched down toppled the NAO in the punch clip).
+    walk_queue_max: walks kept waiting behind the one under way. A command that arrives while the
+    robot walks (the person's next locomotion loop, ~1 s later, long before the ~6 cm/s gait has
+    covered the last) is composed with the last one waiting (footsteps.compose: the robot then
+    ends where the person's loops add up to) while that stays within the planner's max_command,
+    else it waits as a walk of its own; one beyond walk_queue_max waiting walks is dropped and
+    counted (walks_dropped). Before, a new command replaced the one waiting, so a person who
+    walked three loops moved the robot by the first and the last only.
     walk_stop: when a walk under way ends early (Gait.stop: the step in the air lands, the other
-    foot is set beside it, the CoM returns between the feet; a queued walk is dropped) after the
+    foot is set beside it, the CoM returns between the feet; the walks waiting are dropped) after the
     mode messages said "walking": "single": at a one-leg mode message (the person stands on one
     leg: a kick, a punch's lunge); "mode": at any mode message that is not walking (also the
     loop start at which the person has stopped travelling); "off": every walk runs to its end
@@ -136,6 +144,7 @@ class BalanceSettings:
     leg_blend_s: float = 2.0
     walk_arm_speed: float = 2.0
     walk_settle_s: float = 0.3
+    walk_queue_max: int = 4
     walk_stop: str = "single"
     droop_compensation: bool = True
     polygon_slack_linear: float = 1e3
@@ -161,6 +170,8 @@ class BalanceSettings:
             raise ModelError(f"BalanceSettings: walk_stop must be one of {WALK_STOPS}, got {self.walk_stop!r}")
         if not self.walk_settle_s >= 0:
             raise ModelError(f"BalanceSettings: walk_settle_s must be >= 0 [s], got {self.walk_settle_s}")
+        if not (isinstance(self.walk_queue_max, int) and self.walk_queue_max >= 1):
+            raise ModelError(f"BalanceSettings: walk_queue_max must be an integer >= 1, got {self.walk_queue_max!r}")
         if not (0 < self.hold_leg_weight <= 1 and 0 < self.place_leg_weight <= 1):
             raise ModelError("BalanceSettings: hold_leg_weight and place_leg_weight must lie in (0, 1], got "
                              f"{self.hold_leg_weight} and {self.place_leg_weight}")
@@ -238,7 +249,8 @@ class BalanceController:
         self._lhyp, self._rhyp = NAO_JOINTS.index("LHipYawPitch"), NAO_JOINTS.index("RHipYawPitch")
         self.gait: Gait | None = None
         self._k = 0
-        self.pending: WalkCommand | None = None
+        self._walks: deque[WalkCommand] = deque()  # waiting to be walked, the next first (queue_walk)
+        self.walks_dropped = 0  # commands dropped on a full queue (BalanceSettings.walk_queue_max)
         self._planning: tuple[WalkCommand, Iterator[Gait | None]] | None = None  # a staged plan of `pending`
         self._planned: Gait | None = None
         self._told_walking = False  # the mode messages said walking since the last stop (walk_stop)
@@ -275,13 +287,42 @@ class BalanceController:
         self.refs = {s: self.feet.pose(d, s) for s in SIDES}
         self.targets = vec.copy()
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
-        self.gait, self.pending, self.initialized = None, None, True
+        self.gait, self.initialized = None, True
+        self._walks.clear()
         self._planning = self._planned = None
         self._told_walking = False
         self._leg_blend = 1.0
         self._double_s = self.settings.walk_settle_s  # standing since the reset: a walk may start at once
         # the preview gains of a walk from this stance, computed now rather than in the period a walk starts
         closed_loop(preview_model(self.settings.gait, self.settings.dt_s, float(self.qp.com()[2]) - self.ground_z))
+
+    # --- walks waiting ------------------------------------------------------------------------
+    @property
+    def pending(self) -> WalkCommand | None:
+        """The walk that starts next (from double support), None when none waits."""
+        return self._walks[0] if self._walks else None
+
+    @property
+    def queued_walks(self) -> tuple[WalkCommand, ...]:
+        """Every walk waiting, the next first."""
+        return tuple(self._walks)
+
+    def queue_walk(self, command: WalkCommand) -> None:
+        """Queue a locomotion command (BalanceSettings.walk_queue_max): composed with the last one
+        waiting while the two stay within the planner's max_command, else queued after it; dropped
+        and counted when walk_queue_max walks already wait."""
+        command = WalkCommand(*(float(v) for v in command))
+        limits = self.settings.gait.footsteps.max_command
+        if self._walks and within_limits(joined := compose(self._walks[-1], command), limits):
+            self._walks[-1] = joined
+        elif len(self._walks) < self.settings.walk_queue_max:
+            self._walks.append(command)
+        else:
+            self.walks_dropped += 1
+
+    def drop_walks(self) -> None:
+        """Forget every walk waiting (not the one under way)."""
+        self._walks.clear()
 
     @property
     def stable_pose(self) -> np.ndarray:
@@ -320,7 +361,7 @@ class BalanceController:
             targets: latest joint targets Theta_T by name [rad] (omitted joints keep their last
                 target; None keeps all).
             mode: requested support mode (Mode, "double"/"left"/"right"/"walking" or the mapper's enum).
-            walk: a locomotion command; walked from double support, queued while busy.
+            walk: a locomotion command; walked from double support, queued while busy (queue_walk).
             measured: robot state; initialises the QP model on the first call and gives the measured CoM margin.
             contacts: FSR (left, right) of the demonstrator; when given it decides the mode (seed 1 Table 2).
             margins: compute the diagnostics' CoM margins now (model and measured: about a third of a
@@ -354,12 +395,12 @@ class BalanceController:
         if requested == Mode.WALKING:
             requested = Mode.DOUBLE
         if walk is not None:
-            self.pending = WalkCommand(*walk)
-        if self.gait is None and self.pending is not None:
-            planned = self._plan_walk(self.pending) if self.machine.phase == Phase.DOUBLE else None
+            self.queue_walk(walk)
+        if self.gait is None and self._walks:
+            planned = self._plan_walk(self._walks[0]) if self.machine.phase == Phase.DOUBLE else None
             if planned is not None and self._double_s >= self.settings.walk_settle_s - 1e-9:
                 self._start_walk(planned)
-                self.pending = None
+                self._walks.popleft()
             else:
                 requested = Mode.DOUBLE
         qp, d = self.qp, self.qp.data
@@ -457,7 +498,7 @@ class BalanceController:
         self._told_walking = False
         if self.gait is not None:
             self.gait.stop(self._k, self.target_stance if self.settings.walk_stop_at_targets else None)
-        self.pending = None
+        self._walks.clear()
 
     def _plan_walk(self, command: WalkCommand) -> Gait | None:
         """The gait of ``command`` from the fixed feet and the CoM of this period, or None while it is

@@ -19,6 +19,20 @@ class WalkCommand(NamedTuple):
     dtheta_rad: float
 
 
+def compose(first: WalkCommand, then: WalkCommand) -> WalkCommand:
+    """The one walk that ends where ``first`` and then ``then`` (given in the frame ``first`` ends
+    in, as the mapper's next locomotion loop is: seed 2 eqs. 24-33 measure each loop in the
+    person's base frame at its start) end: the composition of the two planar poses, SE(2)."""
+    c, s = math.cos(first.dtheta_rad), math.sin(first.dtheta_rad)
+    return WalkCommand(first.dx_m + c * then.dx_m - s * then.dy_m, first.dy_m + s * then.dx_m + c * then.dy_m,
+                       first.dtheta_rad + then.dtheta_rad)
+
+
+def within_limits(command: WalkCommand, limits: tuple[float, float, float]) -> bool:
+    """Every component of ``command`` within ±``limits`` (FootstepSettings.max_command)."""
+    return all(abs(v) <= lim for v, lim in zip(command, limits))
+
+
 class Footstep(NamedTuple):
     """A foot placement on the ground: side, sole-site x, y [m] and yaw [rad] in the world."""
 

@@ -32,13 +32,14 @@ import logging
 import threading
 import time
 from collections import deque
+from functools import reduce
 from typing import Any
 
 import numpy as np
 
 from services.balance_control.contract import CONTRACT, Settings
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState
-from services.balance_control.footsteps import WalkCommand
+from services.balance_control.footsteps import WalkCommand, compose
 from shared.bus import Node
 from shared.errors import MimicError
 from shared.messages import JointTargets, LocomotionCommand, RobotState, SupportMode
@@ -201,9 +202,8 @@ class BalanceControl:
         elif self._holding:
             wanted = dict(zip(NAO_JOINTS, controller.stable_pose.tolist()))
         walk = None
-        if walks:  # displacements that queued up within one period are walked as one
-            walk = self._within_limits(WalkCommand(sum(w.dx_m for w in walks), sum(w.dy_m for w in walks),
-                                                   sum(w.dtheta_rad for w in walks)))
+        if walks:  # commands that arrived within one period are walked as one, in their order
+            walk = self._within_limits(reduce(compose, (WalkCommand(w.dx_m, w.dy_m, w.dtheta_rad) for w in walks)))
         measured = None
         if state is not None and (now - state[0] <= _STATE_MAX_AGE_S or not controller.initialized):
             s = state[1]
@@ -213,7 +213,7 @@ class BalanceControl:
             out = controller.step(wanted, mode, walk, measured, margins=False,
                                   torso_tilt=targets.torso_tilt if targets is not None else None)
         except MimicError as exc:
-            controller.pending = None  # a walk the planner refuses must not be retried every period
+            controller.drop_walks()  # a walk the planner refuses must not be retried every period
             self.node.error(f"controller step failed: {type(exc).__name__}: {exc}")
             return
         self._step_ms.append(1e3 * (time.perf_counter() - started))
@@ -266,6 +266,8 @@ class BalanceControl:
             "walks_received": self.walks_received,
             "walks_ignored": self.walks_ignored,
             "walks_clipped": self.walks_clipped,
+            "walks_queued": len(self.controller.queued_walks) if self.controller is not None else 0,
+            "walks_dropped": self.controller.walks_dropped if self.controller is not None else 0,
             "resets": self.resets,
             "paused_for_reset": self._reinit_after is not None,
             "solve_ms_p50": pct(self._solve_ms, 50),

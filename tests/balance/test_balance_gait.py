@@ -367,3 +367,62 @@ def test_a_queued_walk_is_planned_over_several_periods_and_starts_from_the_com_o
     feet = {s: staged.gait._start_feet[s] for s in ("left", "right")}
     direct = Gait(feet["left"], feet["right"], command, com, staged.ground_z, staged.gait._offset, 0.01, staged.settings.gait)
     np.testing.assert_allclose(staged.gait.com_xy, direct.com_xy, rtol=0, atol=1e-12)
+
+
+def test_walks_that_arrive_while_walking_are_composed_queued_and_dropped_past_the_queue_limit() -> None:
+    """BalanceSettings.walk_queue_max: the person's next loops' commands, arriving while the robot
+    still walks, add up (SE(2) composition) instead of replacing each other; one that would take
+    the waiting walk beyond the planner's max_command waits as a walk of its own; past the limit
+    a command is dropped and counted."""
+    from services.balance_control.controller import BalanceSettings
+    from services.balance_control.footsteps import compose
+
+    ctrl = BalanceController(BalanceSettings(walk_queue_max=2))
+    ctrl.reset()
+    start_walk(ctrl, WalkCommand(0.2, 0.0, 0.0))
+    ctrl.step(None, "double", WalkCommand(0.1, 0.0, math.pi / 2))
+    ctrl.step(None, "double", WalkCommand(0.1, 0.0, 0.0))
+    np.testing.assert_allclose(ctrl.pending, (0.1, 0.1, math.pi / 2), atol=1e-12)  # turned, then forward = left
+    ctrl.step(None, "double", WalkCommand(0.0, 0.45, 0.0))  # the waiting walk would reach dx -0.35, dy 0.1: fits
+    np.testing.assert_allclose(ctrl.pending, (-0.35, 0.1, math.pi / 2), atol=1e-12)
+    ctrl.step(None, "double", WalkCommand(0.9, 0.0, 0.0))  # dy 1.0 beyond the planner's 0.5: waits on its own
+    assert ctrl.queued_walks == (ctrl.pending, WalkCommand(0.9, 0.0, 0.0)) and ctrl.walks_dropped == 0
+    ctrl.step(None, "double", WalkCommand(0.0, 0.0, 3.0))  # 0.9 then a 3 rad turn fits (a turn in place)
+    assert ctrl.queued_walks[1] == compose(WalkCommand(0.9, 0.0, 0.0), WalkCommand(0.0, 0.0, 3.0))
+    ctrl.step(None, "double", WalkCommand(0.0, 0.0, 1.0))  # 4 rad beyond pi, and two walks already wait
+    assert len(ctrl.queued_walks) == 2 and ctrl.walks_dropped == 1
+    with pytest.raises(ModelError, match="walk_queue_max"):
+        BalanceSettings(walk_queue_max=0)
+
+
+def test_three_loops_of_walking_move_the_robot_by_all_three_commands() -> None:
+    """A walk, then two commands while it runs: the feet end at the composition of all three
+    (before, the second command was replaced by the third: the robot ended 3.7 cm and 0.4 rad off)."""
+    from services.balance_control.footsteps import compose
+
+    ctrl = BalanceController()
+    ctrl.reset()
+    d = ctrl.qp.data
+
+    def body() -> np.ndarray:  # feet midpoint (x, y) and mean heading in the world
+        left, right = ctrl.feet.pose(d, "left"), ctrl.feet.pose(d, "right")
+        mid = (left.position[:2] + right.position[:2]) / 2
+        return np.array([mid[0], mid[1], left.yaw + 0.5 * wrap(right.yaw - left.yaw)])
+
+    x0, y0, yaw0 = body()
+    first, second, third = WalkCommand(0.06, 0.0, 0.0), WalkCommand(0.04, 0.0, 0.4), WalkCommand(0.04, 0.0, 0.0)
+    start_walk(ctrl, first)
+    ctrl.step(None, "double", second)
+    for _ in range(50):
+        ctrl.step(None, "double")
+    ctrl.step(None, "double", third)
+    for _ in range(3000):
+        if ctrl.gait is None and not ctrl.queued_walks:
+            break
+        ctrl.step(None, "double")
+    assert ctrl.gait is None and not ctrl.queued_walks, "the walks did not end"
+    goal = compose(first, compose(second, third))
+    x, y, yaw = body()
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    moved = np.array([c * (x - x0) + s * (y - y0), -s * (x - x0) + c * (y - y0), wrap(yaw - yaw0)])
+    np.testing.assert_allclose(moved, goal, atol=0.005)

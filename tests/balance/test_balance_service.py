@@ -3,6 +3,7 @@ garbage rejected and counted; a SolverError holds and is reported; --bypass pass
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -313,3 +314,27 @@ def test_the_persons_torso_tilt_in_the_targets_leans_the_robots_torso():
     assert service.controller.torso_tilt == (0.0, 0.2)
     assert abs(leans[None]) < 0.01, leans
     assert leans[(0.0, 0.2)] > 0.04, leans  # forward (0.076 measured: the stand-pose joint targets hold it back)
+
+
+def test_walks_within_one_period_compose_in_order_and_walks_while_walking_wait_in_the_health():
+    """Commands of one period are composed in arrival order (a turn, then forward = to the left);
+    a command arriving while the robot walks waits (health detail walks_queued) instead of being lost."""
+    node = _FakeNode()
+    service = BalanceControl(node, Settings(state_wait_s=0))
+    service.on_state(_state())
+    service.tick()
+    service.on_walk(LocomotionCommand.build(frame_index=0, dx_m=0.0, dy_m=0.0, dtheta_rad=math.pi / 2))
+    service.on_walk(LocomotionCommand.build(frame_index=1, dx_m=0.2, dy_m=0.0, dtheta_rad=0.0))
+    for _ in range(6):
+        service.tick()
+    gait = service.controller.gait
+    assert gait is not None and node.errors == [], node.errors
+    start = {s: gait._start_feet[s] for s in ("left", "right")}
+    final = gait.final
+    moved = np.mean([(final[s].x - start[s].x, final[s].y - start[s].y) for s in ("left", "right")], axis=0)
+    np.testing.assert_allclose(moved, (0.0, 0.2), atol=1e-3)  # the feet's midpoint went left, not forward
+    assert final["left"].yaw == pytest.approx(start["left"].yaw + math.pi / 2, abs=1e-9)
+    service.on_walk(LocomotionCommand.build(frame_index=2, dx_m=0.1, dy_m=0.0, dtheta_rad=0.0))
+    service.tick()
+    service._publish_detail()
+    assert node.detail["walks_queued"] == 1 and node.detail["walks_dropped"] == 0
