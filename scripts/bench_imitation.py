@@ -111,7 +111,7 @@ def main() -> int:
         print(f"    capture->command p50/p99 [ms] {_f(la['p50'])}/{_f(la['p99'])} | {_f(lb['p50'])}/{_f(lb['p99'])}")
         c = qp["balance_control_this_clip"]
         print(f"    QP: {c.get('solver_failures')} failed periods (held) of {c.get('steps')}, {c.get('walks_received')} walk "
-              f"commands ({c.get('walks_clipped')} scaled down, {c.get('walks_dropped')} dropped on a full queue), {c.get('stale_holds')} stale holds")
+              f"commands ({c.get('walks_split')} split into planner-sized walks, {c.get('walks_dropped')} dropped on a full queue), {c.get('stale_holds')} stale holds")
     return 0
 
 

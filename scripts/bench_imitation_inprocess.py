@@ -55,7 +55,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState  # noqa: E402
-from services.balance_control.footsteps import WalkCommand  # noqa: E402
+from services.balance_control.footsteps import WalkCommand, split  # noqa: E402
 from services.balance_control.qp import QpSettings  # noqa: E402
 from services.balance_control.support import support_sides  # noqa: E402
 from services.balance_control.transitions import flat  # noqa: E402
@@ -75,11 +75,10 @@ MODE_NAMES = {SupportMode.DOUBLE: "double", SupportMode.SINGLE_LEFT: "left", Sup
 PHASE = {"double": "D", "left": "S", "right": "S", "walking": "W"}
 
 
-def _within_limits(walk: WalkCommand, limits) -> WalkCommand:
-    """The balance service's rule: a walk beyond the planner's largest command is scaled down, direction kept."""
-    v = np.asarray(walk, dtype=float)
-    worst = float(np.max(np.abs(v) / np.asarray(limits, dtype=float)))
-    return walk if worst <= 1.0 else WalkCommand(*(v / worst).tolist())
+def _pieces(walk: WalkCommand, settings: BalanceSettings) -> list[WalkCommand]:
+    """The balance service's rule (BalanceControl._pieces): a walk beyond the planner's largest command
+    is cut into equal SE(2) pieces that add up to it, at most as many as the controller holds."""
+    return split(walk, settings.gait.footsteps.max_command, settings.walk_queue_max + 1)
 
 
 def map_stream(seq, passes: int, mapper_settings: MapperSettings = MapperSettings()):
@@ -118,11 +117,11 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     sim = Simulator("nao")
     ctrl = BalanceController(settings)
     skel = NaoSkeleton.default()
-    limits = settings.gait.footsteps.max_command
     n_periods = int(round((settle_s + rows[-1][0] + tail_s) / PERIOD_S))
     frame_t = np.array([settle_s + r[0] for r in rows])
     nxt = 0  # next emission to deliver
-    targets, mode, walk, lean = None, "double", None, None
+    targets, mode, lean = None, "double", None
+    walks: list[WalkCommand] = []  # planner-sized walks that arrived since the last period
     frames: list[dict] = []
     solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
     fell_at = None
@@ -138,8 +137,8 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
             while nxt < len(rows) and t + 1e-9 >= frame_t[nxt]:
                 _, _, targets, mode, _, w, lean = rows[nxt]
                 lean = lean if tilt else None
-                if w is not None:
-                    walk = _within_limits(w, limits)
+                if w is not None and not bypass:
+                    walks.extend(_pieces(w, settings))
                 pending_eval = nxt
                 nxt += 1
         snap = sim.snapshot()
@@ -150,8 +149,10 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
         else:
             measured = MeasuredState(dict(zip(snap.names, snap.positions)), snap.base_position, snap.base_quaternion)
             gait_before = ctrl.gait
-            out = ctrl.step(targets, mode, walk, measured, torso_tilt=lean)
-            walk = None
+            for piece in walks:
+                ctrl.queue_walk(piece)
+            walks = []
+            out = ctrl.step(targets, mode, None, measured, torso_tilt=lean)
             g = ctrl.gait
             if g is not None and g is not gait_before:
                 gaits.append({"planned_steps": len(g.steps), "planned_s": g.length * PERIOD_S, "gait": g})

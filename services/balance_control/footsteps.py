@@ -33,6 +33,43 @@ def within_limits(command: WalkCommand, limits: tuple[float, float, float]) -> b
     return all(abs(v) <= lim for v, lim in zip(command, limits))
 
 
+def split(command: WalkCommand, limits: tuple[float, float, float], most: int) -> list[WalkCommand]:
+    """``command`` as the fewest equal walks within ±``limits`` whose composition is ``command``.
+
+    Equal in SE(2): each is the n-th root of the command's planar pose (its twist divided by n:
+    a command that turns is cut into arcs, not into straight shares of its displacement, which
+    would end elsewhere). Two lines of Lie-group algebra on a 2-D pose; a library for it
+    (manif, spatialmath) would be a dependency for six lines.
+
+    Raises:
+        ModelError: a non-finite command, one that would take more than ``most`` walks, or one
+            that turns a full circle or more (its twist is not defined).
+    """
+    dx, dy, th = (float(v) for v in command)
+    if not all(math.isfinite(v) for v in (dx, dy, th)):
+        raise ModelError(f"walk command must be 3 finite numbers, got {command}")
+    if within_limits(command, limits):
+        return [WalkCommand(dx, dy, th)]
+    if abs(th) >= 2 * math.pi:
+        raise ModelError(f"walk command turns {th:.3f} rad, a full circle or more")
+
+    def v_matrix(a: float) -> tuple[float, float]:  # V(a) = [[p, -q], [q, p]]: exp's translation part
+        return (1.0, 0.0) if abs(a) < 1e-9 else (math.sin(a) / a, (1.0 - math.cos(a)) / a)
+
+    p, q = v_matrix(th)
+    det = p * p + q * q
+    vx, vy = (p * dx + q * dy) / det, (-q * dx + p * dy) / det  # the twist's linear part: V(th)^-1 (dx, dy)
+    n = 2  # every count from 2 up: with a turn, fewer pieces than the largest ratio to a limit may fit
+    while n <= most:
+        p, q = v_matrix(th / n)
+        piece = WalkCommand((p * vx - q * vy) / n, (q * vx + p * vy) / n, th / n)
+        if within_limits(piece, limits):
+            return [piece] * n
+        n += 1
+    raise ModelError(f"walk command (dx {dx:.3f} m, dy {dy:.3f} m, turn {th:.3f} rad) needs more than {most} walks "
+                     f"within the planner's ±{tuple(limits)}")
+
+
 class Footstep(NamedTuple):
     """A foot placement on the ground: side, sole-site x, y [m] and yaw [rad] in the world."""
 

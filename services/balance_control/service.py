@@ -32,16 +32,15 @@ import logging
 import threading
 import time
 from collections import deque
-from functools import reduce
 from typing import Any
 
 import numpy as np
 
 from services.balance_control.contract import CONTRACT, Settings
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState
-from services.balance_control.footsteps import WalkCommand, compose
+from services.balance_control.footsteps import WalkCommand, split
 from shared.bus import Node
-from shared.errors import MimicError
+from shared.errors import MimicError, ModelError
 from shared.messages import JointTargets, LocomotionCommand, RobotState, SupportMode
 from shared.robots.nao import NAO_JOINTS
 from shared.service import service_node
@@ -68,7 +67,7 @@ class BalanceControl:
         self._targets_new = False
         self._state: tuple[float, RobotState] | None = None
         self._mode = "double"
-        self._walk: list[LocomotionCommand] = []
+        self._walk: list[WalkCommand] = []  # planner-sized walks, in arrival order (_pieces)
         self._started = time.monotonic()
         self._reinit_after: float | None = None  # monotonic time from which a state may re-initialise
         self._origin: float | None = None
@@ -79,7 +78,7 @@ class BalanceControl:
         self.stale_holds = 0
         self.walks_received = 0
         self.walks_ignored = 0
-        self.walks_clipped = 0
+        self.walks_split = 0
         self.resets = 0
         self._solve_ms: deque[float] = deque(maxlen=1000)
         self._step_ms: deque[float] = deque(maxlen=1000)
@@ -103,7 +102,14 @@ class BalanceControl:
             if self.settings.bypass:
                 self.walks_ignored += 1
                 return
-            self._walk.append(message)
+        try:
+            pieces = self._pieces(WalkCommand(message.dx_m, message.dy_m, message.dtheta_rad))
+        except ModelError as exc:
+            self.node.reject(self.node.keys.topic("nao/walk"), str(exc))
+            return
+        with self._lock:
+            self.walks_split += len(pieces) > 1
+            self._walk.extend(pieces)
 
     def on_state(self, message: RobotState) -> None:
         key = self.node.keys.topic("nao/state")
@@ -201,16 +207,15 @@ class BalanceControl:
             self._origin = targets.header.origin_stamp_s
         elif self._holding:
             wanted = dict(zip(NAO_JOINTS, controller.stable_pose.tolist()))
-        walk = None
-        if walks:  # commands that arrived within one period are walked as one, in their order
-            walk = self._within_limits(reduce(compose, (WalkCommand(w.dx_m, w.dy_m, w.dtheta_rad) for w in walks)))
+        for walk in walks:  # in their order: the controller composes what fits into one walk (queue_walk)
+            controller.queue_walk(walk)
         measured = None
         if state is not None and (now - state[0] <= _STATE_MAX_AGE_S or not controller.initialized):
             s = state[1]
             measured = MeasuredState(dict(zip(s.names, s.positions)), np.asarray(s.base.position), np.asarray(s.base.quaternion))
         started = time.perf_counter()
         try:
-            out = controller.step(wanted, mode, walk, measured, margins=False,
+            out = controller.step(wanted, mode, None, measured, margins=False,
                                   torso_tilt=targets.torso_tilt if targets is not None else None)
         except MimicError as exc:
             controller.drop_walks()  # a walk the planner refuses must not be retried every period
@@ -239,17 +244,17 @@ class BalanceControl:
             model_m, measured_m = controller.margins()
             self._last_diag |= {"com_margin_m": model_m, "measured_com_margin_m": measured_m}
 
-    def _within_limits(self, walk: WalkCommand) -> WalkCommand:
-        """The walk scaled down (direction kept) to the footstep planner's largest command, counted when it was."""
-        limits = np.asarray(self.controller.settings.gait.footsteps.max_command, dtype=float)
-        v = np.asarray(walk, dtype=float)
-        worst = float(np.max(np.abs(v) / limits))
-        if worst <= 1.0:
-            return walk
-        self.walks_clipped += 1
-        log.warning("walk command (dx %.3f m, dy %.3f m, turn %.3f rad) beyond the planner's limits ±(%.3f, %.3f, %.3f): "
-                    "scaled by %.2f", *v, *limits, 1 / worst)
-        return WalkCommand(*(v / worst).tolist())
+    def _pieces(self, walk: WalkCommand) -> list[WalkCommand]:
+        """The command as walks the footstep planner takes (footsteps.split: one beyond its
+        ±max_command is cut into equal SE(2) pieces that add up to it, counted in walks_split), at
+        most as many as the robot holds (the one under way and walk_queue_max waiting).
+
+        Raises:
+            ModelError: it would take more walks than that (a person does not travel 5 m in one
+                loop: a bad command), or it turns a full circle or more.
+        """
+        settings = self.controller.settings
+        return split(walk, settings.gait.footsteps.max_command, settings.walk_queue_max + 1)
 
     def _publish_detail(self) -> None:
         def pct(values: deque[float], q: float) -> float | None:
@@ -265,7 +270,7 @@ class BalanceControl:
             "solver_failing_now": self._failing,
             "walks_received": self.walks_received,
             "walks_ignored": self.walks_ignored,
-            "walks_clipped": self.walks_clipped,
+            "walks_split": self.walks_split,
             "walks_queued": len(self.controller.queued_walks) if self.controller is not None else 0,
             "walks_dropped": self.controller.walks_dropped if self.controller is not None else 0,
             "resets": self.resets,

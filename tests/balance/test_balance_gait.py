@@ -426,3 +426,31 @@ def test_three_loops_of_walking_move_the_robot_by_all_three_commands() -> None:
     c, s = math.cos(yaw0), math.sin(yaw0)
     moved = np.array([c * (x - x0) + s * (y - y0), -s * (x - x0) + c * (y - y0), wrap(yaw - yaw0)])
     np.testing.assert_allclose(moved, goal, atol=0.005)
+
+
+def test_split_cuts_a_walk_into_the_fewest_equal_pieces_within_limits_that_compose_to_it() -> None:
+    from functools import reduce
+
+    from services.balance_control.footsteps import compose, split, within_limits
+
+    limits = FootstepSettings().max_command
+    rng = np.random.default_rng(3)
+    counts = set()
+    for _ in range(300):
+        cmd = WalkCommand(*rng.uniform(-1, 1, 3) * np.array([3.0, 1.5, math.pi]))  # one loop turns at most pi
+        pieces = split(cmd, limits, most=20)
+        counts.add(len(pieces))
+        assert all(p == pieces[0] and within_limits(p, limits) for p in pieces)
+        np.testing.assert_allclose(reduce(compose, pieces), cmd, atol=1e-9)
+        if len(pieces) > 1:  # one piece fewer does not fit
+            shorter = split(cmd, limits, most=len(pieces))  # the same answer when exactly enough are allowed
+            assert shorter == pieces
+            with pytest.raises(ModelError, match="needs more than"):
+                split(cmd, limits, most=len(pieces) - 1)
+    assert {1, 2, 3} <= counts, counts
+    assert split(WalkCommand(0.5, 0.2, 0.3), limits, most=1) == [WalkCommand(0.5, 0.2, 0.3)]
+    assert split(WalkCommand(0.0, 0.0, 5.0), limits, most=5) == [WalkCommand(0.0, 0.0, 2.5)] * 2  # a turn in place
+    with pytest.raises(ModelError, match="finite"):
+        split(WalkCommand(math.inf, 0.0, 0.0), limits, most=5)
+    with pytest.raises(ModelError, match="full circle"):
+        split(WalkCommand(0.0, 0.0, 7.0), limits, most=5)

@@ -276,17 +276,32 @@ def test_settings_reject_nonsense(field):
         Settings(**{field: -1.0})
 
 
-def test_a_walk_beyond_the_planners_limits_is_scaled_down_and_walked_not_retried_forever():
+def test_a_walk_beyond_the_planners_limits_is_split_into_walks_that_add_up_and_an_absurd_one_is_rejected():
+    """A loop's command beyond the planner's ±(1 m, 0.5 m, pi) is walked as equal SE(2) pieces whose
+    composition is the command (before: scaled down, the robot fell short); one that would need more
+    walks than the controller holds is rejected with its reason, counted, and nothing stops."""
+    from functools import reduce
+
+    from services.balance_control.footsteps import compose
+
     node = _FakeNode()
     service = BalanceControl(node, Settings(state_wait_s=0))
     service.on_state(_state())
     service.tick()
-    for _ in range(3):  # 3 x 0.7 m forward + 0.4 m left queued within one period: beyond ±(1.0, 0.5) m
-        service.on_walk(LocomotionCommand.build(frame_index=0, dx_m=0.7, dy_m=0.4, dtheta_rad=0.0))
+    service.on_walk(LocomotionCommand.build(frame_index=0, dx_m=1.3, dy_m=0.6, dtheta_rad=2.0))
+    service.on_walk(LocomotionCommand.build(frame_index=1, dx_m=50.0, dy_m=0.0, dtheta_rad=0.0))
     for _ in range(5):
         service.tick()
-    assert service.walks_clipped == 1 and node.errors == [], node.errors
-    assert service.controller.gait is not None, "the scaled command is walked"
+    assert service.walks_split == 1 and node.errors == [], node.errors
+    assert len(node.rejected) == 1 and node.rejected[0][0] == "mimic/nao/walk" and "needs more than 5 walks" in node.rejected[0][1]
+    ctrl = service.controller
+    assert ctrl.gait is not None and len(ctrl.queued_walks) == 1, "the first piece is walked, the second waits"
+    piece = ctrl.queued_walks[0]
+    np.testing.assert_allclose(reduce(compose, [piece, piece]), (1.3, 0.6, 2.0), atol=1e-12)
+    start, final = ctrl.gait._start_feet, ctrl.gait.final  # the walk under way is the same piece (the robot faces +x)
+    moved = np.mean([(final[s].x - start[s].x, final[s].y - start[s].y) for s in ("left", "right")], axis=0)
+    np.testing.assert_allclose(moved, piece[:2], atol=1e-3)
+    assert final["left"].yaw - start["left"].yaw == pytest.approx(piece.dtheta_rad, abs=1e-6)
     assert len(node.pub.sent) == 6
 
 
