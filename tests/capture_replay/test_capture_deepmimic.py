@@ -165,3 +165,39 @@ def test_broken_clips_name_the_frame_and_the_fault(tmp_path, content, where, wha
     with pytest.raises(RecordingError) as err:
         read_recording(path)
     assert err.value.path == str(path) and err.value.where == where and what in err.value.what
+
+
+def test_a_cyclic_clip_walked_three_cycles_on_keeps_walking_without_a_jump(clips):
+    """deepmimic:walk:cycles=3: three times the frames (less the two shared ones), the person travels
+    three times as far, no frame-to-frame jump of the body at the seams beyond the clip's own, and
+    each cycle's poses are the first cycle's (every inter-joint distance equal, the gait repeats)."""
+    one = clips["walk"]
+    three = read_recording("deepmimic:walk:cycles=3")
+    n = len(one)
+    assert len(three) == 3 * (n - 1) + 1 and three.extras["cycles"] == 3
+    base1, base3 = one.positions[:, J["SpineBase"]], three.positions[:, J["SpineBase"]]
+    step1 = np.linalg.norm(np.diff(base1, axis=0), axis=1)
+    step3 = np.linalg.norm(np.diff(base3, axis=0), axis=1)
+    assert step3.max() <= step1.max() + 1e-6, "a jump where one cycle joins the next"
+    travel1 = np.linalg.norm((base1[-1] - base1[0])[[0, 2]])
+    assert np.linalg.norm((base3[-1] - base3[0])[[0, 2]]) == pytest.approx(3 * travel1, rel=0.02)
+
+    def distances(p):
+        return np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)
+
+    # a cycle's last frame is the next one's first (the clip's own last pose differs from its first by
+    # up to 0.24 rad in a joint: DeepMimic's playback jumps there too); to 1 mm: the rounded frame
+    # times (0.033332 s) shift the 30 Hz samples by 0.05 ms a cycle
+    for k in range(3):
+        np.testing.assert_allclose(distances(three.positions[k * (n - 1): (k + 1) * (n - 1)]),
+                                   distances(one.positions[: n - 1]), atol=1e-3)
+    np.testing.assert_allclose(distances(three.positions[-1:]), distances(one.positions[-1:]), atol=1e-3)
+    assert three.contacts is not None and three.contacts.any(axis=1).all()
+
+
+@pytest.mark.parametrize("name, what", [("deepmimic:kick:cycles=2", "needs a cyclic clip"),
+                                        ("deepmimic:walk:cycles=0", "cycles=N with N >= 1"),
+                                        ("deepmimic:walk:loops=2", "cycles=N with N >= 1")])
+def test_cycles_of_a_clip_that_is_no_cycle_or_a_bad_option_are_refused(name, what):
+    with pytest.raises(RecordingError, match=what):
+        read_recording(name)

@@ -2,7 +2,8 @@
 
 ``read_recording(path, body=None)`` picks the reader by extension (READERS); a DeepMimic clip
 installed with pybullet can also be named as ``deepmimic:walk`` (or a bare clip name that is not a
-file). Other readers take format-specific options: call them directly.
+file), and a cyclic one walked N cycles on as ``deepmimic:walk:cycles=N`` (readers.deepmimic).
+Other readers take format-specific options: call them directly.
 """
 
 from __future__ import annotations
@@ -31,12 +32,22 @@ READERS: dict[str, Callable[[Path], SkeletonSequence]] = {
 MULTI_BODY_READERS: dict[str, Callable[..., SkeletonSequence]] = {".skeleton": read_ntu_skeleton, ".mcap": read_mimic_log}
 
 
+def _cycles_option(text: str, options: list[str]) -> int:
+    """N of a ``deepmimic:<clip>:cycles=N`` name (1 without the option)."""
+    if not options:
+        return 1
+    key, _, value = options[0].partition("=")
+    if len(options) > 1 or key != "cycles" or not value.isdigit() or int(value) < 1:
+        raise RecordingError(text, "name", f"expected deepmimic:<clip> or deepmimic:<clip>:cycles=N with N >= 1, got {text!r}")
+    return int(value)
+
+
 def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequence:
     """Read any supported recording.
 
     Args:
         path: a ``.skeleton`` (NTU RGB+D), ``.mcap`` (mimic's own log), ``.bvh``, ``.c3d`` or DeepMimic clip (``.txt``/``.json``)
-            file, or ``deepmimic:<clip>`` / a bare installed clip name ('walk').
+            file, or ``deepmimic:<clip>`` / a bare installed clip name ('walk'), ``deepmimic:<clip>:cycles=N``.
         body: NTU files only: the bodyID to read (default: the selection rule of readers.ntu).
 
     Raises:
@@ -45,7 +56,8 @@ def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequ
     """
     text = str(path)
     if text.startswith("deepmimic:") or (not Path(text).exists() and Path(text).suffix == "" and text in available_clips()):
-        return read_deepmimic(deepmimic_clip(text.removeprefix("deepmimic:")))
+        name, *options = text.removeprefix("deepmimic:").split(":")
+        return read_deepmimic(deepmimic_clip(name), cycles=_cycles_option(text, options))
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in READERS and suffix not in MULTI_BODY_READERS:

@@ -26,6 +26,15 @@ infers them from the same segments. Foot contacts: a foot is in contact while th
 its sole is within ``ContactThresholds.height_m`` of the ground and its sole centre moves slower than
 ``speed_mps`` horizontally. The clip is resampled (slerp of joint rotations, linear root position)
 to ``rate_hz`` and placed facing the sensor (see placement.Placement).
+
+Cycles: a clip whose ``Loop`` is ``"wrap"`` (walk, run, …) is one gait cycle; ``cycles=N`` (or the
+name ``deepmimic:walk:cycles=N``) walks it N times on, as DeepMimic plays such clips: each cycle
+starts where the last ended, moved by the planar transform (turn about the vertical, shift on the
+ground) that takes the clip's first root frame to its last, so the subject keeps walking (and
+turning, if the cycle turns) instead of jumping back (what ``mimic replay --loop`` does: it
+restarts the recording). A cycle's last frame gives way to the next cycle's first: the clips do
+not close exactly (walk: the last pose is up to 0.24 rad off the first in a joint), and
+DeepMimic's own playback jumps there too. The subject is not kept within the Kinect's 4.5 m range.
 """
 
 from __future__ import annotations
@@ -103,6 +112,34 @@ def _load_frames(path: Path) -> tuple[np.ndarray, str]:
     return frames, str(clip.get("Loop", "none"))
 
 
+def _heading(wxyz: np.ndarray) -> float:
+    """The root's heading about the vertical (DeepMimic y up, facing +x) [rad]: the angle of its x axis on the ground."""
+    forward = Rotation.from_quat(np.asarray(wxyz)[[1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
+    return float(np.arctan2(-forward[2], forward[0]))
+
+
+def _cycle(frames: np.ndarray, cycles: int) -> np.ndarray:
+    """The clip's frames walked ``cycles`` times on (module docstring, Cycles): cycle k is the clip
+    moved by the k-th power of the planar transform from its first root frame to its last, whose
+    frame it replaces (each row's duration is the interval to the next row, so they carry over)."""
+    turn = _heading(frames[-1, 4:8]) - _heading(frames[0, 4:8])
+    c, s = np.cos(turn), np.sin(turn)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about y (up) by `turn`
+    first, last = frames[0, 1:4] * [1.0, 0.0, 1.0], frames[-1, 1:4] * [1.0, 0.0, 1.0]
+    shift = last - rot @ first  # rot @ first + shift = last, on the ground
+    yaw_q = Rotation.from_rotvec([0.0, turn, 0.0])
+    parts, moved = [frames[:-1]], frames
+    for k in range(1, cycles):
+        moved = moved.copy()
+        moved[:, 1:4] = moved[:, 1:4] @ rot.T + shift
+        quats = (yaw_q * Rotation.from_quat(moved[:, [5, 6, 7, 4]])).as_quat()
+        moved[:, 4:8] = quats[:, [3, 0, 1, 2]]
+        parts.append(moved[:-1] if k < cycles - 1 else moved)
+    if cycles == 1:
+        return frames
+    return np.concatenate(parts)
+
+
 def _resample(frames: np.ndarray, rate_hz: float, path: Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Joint values at rate_hz: slerp for quaternions, linear for root position and hinges."""
     t_src = np.concatenate([[0.0], np.cumsum(frames[:-1, 0])])
@@ -170,6 +207,7 @@ def read_deepmimic(
     placement: Placement = Placement(),
     contacts: ContactThresholds = ContactThresholds(),
     model: h3d.Humanoid | None = None,
+    cycles: int = 1,
 ) -> SkeletonSequence:
     """Read a DeepMimic clip (a path, or an installed clip name such as 'walk') as a Kinect skeleton.
 
@@ -179,16 +217,24 @@ def read_deepmimic(
         placement: where the sensor stands.
         contacts: thresholds for the derived foot contacts.
         model: the humanoid (default: parsed from pybullet_data's humanoid.urdf).
+        cycles: a cyclic clip (``Loop: "wrap"``) walked this many times on (module docstring).
 
     Raises:
-        RecordingError: malformed clip (names the frame) or unknown clip name.
+        RecordingError: malformed clip (names the frame), unknown clip name, or ``cycles`` other
+            than 1 for a clip that is not a cycle.
     """
     if not rate_hz > 0:
         raise RecordingError(path, "file", f"rate_hz must be > 0, got {rate_hz}")
+    if not (isinstance(cycles, int) and cycles >= 1):
+        raise RecordingError(path, "file", f"cycles must be an integer >= 1, got {cycles!r}")
     path = Path(path)
     if not path.exists() and path.suffix == "" and path.parent == Path("."):
         path = deepmimic_clip(str(path))
     frames, loop = _load_frames(path)
+    if cycles > 1:
+        if loop != "wrap":
+            raise RecordingError(path, "file", f'cycles={cycles} needs a cyclic clip (Loop "wrap"); this one\'s Loop is {loop!r}')
+        frames = _cycle(frames, cycles)
     model = model or h3d.load_humanoid()
     values, times = _resample(frames, rate_hz, path)
     local = {name: values[name] for name, _, _ in h3d.FRAME_JOINTS}
@@ -197,5 +243,6 @@ def read_deepmimic(
     seq = SkeletonSequence.from_positions(
         joints, rate_hz, source=str(path), contacts=foot_contacts(model, pose, rate_hz, contacts)
     )
-    seq.extras.update({"format": "deepmimic", "loop": loop, "clip_rate_hz": float(1.0 / np.median(frames[:-1, 0]))})
+    seq.extras.update({"format": "deepmimic", "loop": loop, "cycles": cycles,
+                       "clip_rate_hz": float(1.0 / np.median(frames[:-1, 0]))})
     return seq
