@@ -84,9 +84,15 @@ def query_body(query: zenoh.Query) -> dict[str, Any]:
 
 
 class Publisher(Generic[M]):
-    """Publishes one message type on one key, stamping each header (sequence, stamps, source)."""
+    """Publishes one message type on one key, stamping each header (sequence, stamps, source).
 
-    def __init__(self, node: "Node", port: Port) -> None:
+    ``express``: zenoh's flag that a message is never held back to be batched with the next. Off by
+    default, as in zenoh: its batching only starts under back-pressure, and at 500 Hz the hop was
+    no faster with it (``scripts/bench_bus_stages.py``, three interleaved pairs: p50 0.366 ms on,
+    0.347 ms off).
+    """
+
+    def __init__(self, node: "Node", port: Port, express: bool = False) -> None:
         self._node = node
         self.key = node.keys.topic(port.topic)
         self.model: type[Message] = port.model
@@ -95,6 +101,7 @@ class Publisher(Generic[M]):
             self.key,
             encoding=zenoh.Encoding(codec.encoding_of(self.model)),
             congestion_control=zenoh.CongestionControl.DROP if port.latest else zenoh.CongestionControl.BLOCK,
+            express=express,
         )
         self._seq = 0
         self._lock = threading.Lock()
@@ -255,9 +262,9 @@ class Node:
             )
 
     # -- ports ----------------------------------------------------------------------------------
-    def publisher(self, topic: str) -> Publisher:
+    def publisher(self, topic: str, *, express: bool = False) -> Publisher:
         port = self.contract.port(topic)
-        pub = Publisher(self, port)
+        pub = Publisher(self, port, express)
         self._closers.append(pub.close)
         return pub
 

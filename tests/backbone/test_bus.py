@@ -274,3 +274,22 @@ def test_a_service_node_freezes_what_start_up_built_out_of_the_garbage_collector
         gc.unfreeze()
         node.close()
         s.close()
+
+
+def test_the_stage_bench_splits_hops_with_express_on_and_off_and_loses_nothing():
+    """scripts/bench_bus_stages.py: one pair of runs (Node.publisher(express=True), then the default),
+    each split into its stages, every message delivered (zenoh's Publisher does not report its
+    express flag, so this is where an express publisher is seen to work)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, str(root / "scripts" / "bench_bus_stages.py"), "--pairs", "1", "--seconds", "1.5",
+                          "--rate", "200"], capture_output=True, text=True, timeout=120, cwd=root)
+    assert out.returncode == 0, out.stderr[-2000:]
+    runs = [line.split() for line in out.stdout.splitlines() if line.startswith("express ")]
+    assert [r[1] for r in runs] == ["on", "off"], out.stdout
+    assert all(r[-1] == "0" for r in runs), f"messages lost: {out.stdout}"
+    assert sum(line.startswith("median ") for line in out.stdout.splitlines()) == 2
+
