@@ -292,4 +292,3 @@ def test_the_stage_bench_splits_hops_with_express_on_and_off_and_loses_nothing()
     assert [r[1] for r in runs] == ["on", "off"], out.stdout
     assert all(r[-1] == "0" for r in runs), f"messages lost: {out.stdout}"
     assert sum(line.startswith("median ") for line in out.stdout.splitlines()) == 2
-
