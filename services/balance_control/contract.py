@@ -18,6 +18,10 @@ class Settings(ServiceSettings):
     stale_s: float = Field(0.1, gt=0, description="targets older than this (by receive time) are stale: hold the stable pose [s]")
     state_wait_s: float = Field(2.0, ge=0, description="wait this long for a first robot state before starting from the stand pose [s]")
     reset_settle_s: float = Field(0.2, ge=0, description="after a reset request, re-initialise from the first state received this much later [s]")
+    qp_dump_dir: str | None = Field(
+        None, description="write the first failed balance QP of each failing streak to this folder as .npz "
+        "(qp.load_problem reads it back: the problem, the QP model's qpos, the error), at most 20 per run"
+    )
     event_driven: bool = Field(
         True, description="step at once when new targets arrive (outside walking), not only on the period's tick, "
         "so a command answers its targets without waiting for the next tick"
@@ -34,7 +38,8 @@ CONTRACT = Contract(
     consumes=(
         Port("nao/targets", rate_hz=30.0, doc="joint targets Θ_T from motion-mapping; latest value; > stale_s old -> hold"),
         Port("nao/mode", latest=False, doc="requested support mode (double, left, right, walking)"),
-        Port("nao/walk", latest=False, doc="locomotion commands, walked from double support (summed while queued)"),
+        Port("nao/walk", latest=False, doc="locomotion commands, walked from double support; beyond the planner's limits cut "
+             "into walks that add up to them; composed (SE(2)) with the one waiting while the robot walks"),
         Port("nao/state", rate_hz=100.0, doc="the robot's state: initialises the controller and gives the measured CoM margin"),
     ),
     produces=(

@@ -69,6 +69,27 @@ class Problem(NamedTuple):
     soft: SoftRows | None = None
 
 
+def save_problem(path, problem: Problem, **extra: np.ndarray | str | float) -> None:
+    """Write ``problem`` (and any ``extra`` arrays or scalars, e.g. the QP model's qpos and the error)
+    to an ``.npz`` file that ``load_problem`` reads back; None parts are left out."""
+    arrays = {k: v for k, v in problem._asdict().items() if k != "soft" and v is not None}
+    if problem.soft is not None:
+        arrays |= {"soft_G": problem.soft.G, "soft_h": problem.soft.h,
+                   "soft_linear": problem.soft.linear, "soft_quadratic": problem.soft.quadratic}
+    np.savez_compressed(path, **arrays, **{f"extra_{k}": v for k, v in extra.items()})
+
+
+def load_problem(path) -> tuple[Problem, dict[str, np.ndarray]]:
+    """The Problem ``save_problem`` wrote, and its extras by name (without the ``extra_`` prefix)."""
+    with np.load(path) as f:
+        data = {k: f[k] for k in f.files}
+    soft = None
+    if "soft_G" in data:
+        soft = SoftRows(data["soft_G"], data["soft_h"], float(data["soft_linear"]), float(data["soft_quadratic"]))
+    problem = Problem(*(data.get(k) for k in ("P", "q", "G", "h", "A", "b", "lb", "ub")), soft=soft)
+    return problem, {k[len("extra_"):]: v for k, v in data.items() if k.startswith("extra_")}
+
+
 class Solution(NamedTuple):
     """A QP solution: the generalised velocity v [m/s, rad/s] in MuJoCo's qvel layout, and the soft
     rows' slacks (empty without soft rows; > 0: how far a soft row had to give)."""

@@ -32,6 +32,7 @@ import logging
 import threading
 import time
 from collections import deque
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,7 @@ import numpy as np
 from services.balance_control.contract import CONTRACT, Settings
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState
 from services.balance_control.footsteps import WalkCommand, split
+from services.balance_control.qp import save_problem
 from shared.bus import Node
 from shared.errors import MimicError, ModelError
 from shared.messages import JointTargets, LocomotionCommand, RobotState, SupportMode
@@ -51,6 +53,8 @@ _STATE_MAX_AGE_S = 0.1
 """A state older than this is not passed to the controller as the measurement [s]."""
 _DETAIL_EVERY = 25
 """Refresh the health detail every this many steps."""
+_QP_DUMPS_MAX = 20
+"""Failed QPs written per run at most (Settings.qp_dump_dir)."""
 
 
 class BalanceControl:
@@ -79,6 +83,7 @@ class BalanceControl:
         self.walks_received = 0
         self.walks_ignored = 0
         self.walks_split = 0
+        self.qp_dumps: list[str] = []  # files written by _dump_failed_qp
         self.resets = 0
         self._solve_ms: deque[float] = deque(maxlen=1000)
         self._step_ms: deque[float] = deque(maxlen=1000)
@@ -228,6 +233,7 @@ class BalanceControl:
             self._failing += 1
             if self._failing == 1:  # once per streak: a failing QP fails every period
                 self.node.error(f"SolverError, holding the last stable pose: {diag.error}")
+                self._dump_failed_qp(controller, diag.error or "")
         else:
             self._solve_ms.append(1e3 * diag.solve_time_s)
             if self._failing:
@@ -243,6 +249,23 @@ class BalanceControl:
         if self.steps % _DETAIL_EVERY == 0:  # the margins only feed the health detail: after the command, not every period
             model_m, measured_m = controller.margins()
             self._last_diag |= {"com_margin_m": model_m, "measured_com_margin_m": measured_m}
+
+    def _dump_failed_qp(self, controller: BalanceController, error: str) -> None:
+        """Settings.qp_dump_dir: the failed problem, the QP model's qpos and the error, for offline diagnosis."""
+        folder = self.settings.qp_dump_dir
+        problem = getattr(controller.last_error, "problem", None)
+        if folder is None or problem is None or len(self.qp_dumps) >= _QP_DUMPS_MAX:
+            return
+        path = Path(folder) / f"qp-failed-{int(time.time() * 1e3)}-step{self.steps}.npz"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            save_problem(path, problem, qpos=controller.qp.data.qpos.copy(), error=error,
+                         phase=self._last_diag.get("phase", ""), step=self.steps)
+        except OSError as exc:
+            log.warning("could not write the failed QP to %s: %s", path, exc)
+            return
+        self.qp_dumps.append(str(path))
+        log.info("failed balance QP written to %s", path)
 
     def _pieces(self, walk: WalkCommand) -> list[WalkCommand]:
         """The command as walks the footstep planner takes (footsteps.split: one beyond its
@@ -273,6 +296,8 @@ class BalanceControl:
             "walks_split": self.walks_split,
             "walks_queued": len(self.controller.queued_walks) if self.controller is not None else 0,
             "walks_dropped": self.controller.walks_dropped if self.controller is not None else 0,
+            "qp_dumps": len(self.qp_dumps),
+            "last_qp_dump": self.qp_dumps[-1] if self.qp_dumps else None,
             "resets": self.resets,
             "paused_for_reset": self._reinit_after is not None,
             "solve_ms_p50": pct(self._solve_ms, 50),

@@ -353,3 +353,43 @@ def test_walks_within_one_period_compose_in_order_and_walks_while_walking_wait_i
     service.tick()
     service._publish_detail()
     assert node.detail["walks_queued"] == 1 and node.detail["walks_dropped"] == 0
+
+
+def test_a_failed_qp_is_written_once_per_streak_and_reads_back_as_the_problem_that_failed(tmp_path):
+    """Settings.qp_dump_dir: the first failure of each failing streak leaves an .npz that
+    qp.load_problem reads back (the same problem: the real solver fails it again here, since the
+    scripted failure stands for it), with the QP model's qpos and the error; health reports it."""
+    from services.balance_control.qp import load_problem
+
+    node = _FakeNode()
+    service = BalanceControl(node, Settings(state_wait_s=0, qp_dump_dir=str(tmp_path / "dumps")))
+    service.on_state(_state())
+    service.tick()
+    qp = service.controller.qp
+    real_solve = qp.solve
+    seen = []
+
+    def failing(problem, *args, **kwargs):
+        seen.append(problem)
+        raise SolverError("OSQP: primal infeasible (scripted)", problem)
+
+    qp.solve = failing
+    for _ in range(3):  # one streak
+        service.tick()
+    qp.solve = real_solve
+    service.tick()
+    qp.solve = failing
+    service.tick()  # a second streak
+    qp.solve = real_solve
+    files = sorted((tmp_path / "dumps").glob("qp-failed-*.npz"))
+    assert len(files) == 2 and service.solver_failures == 4
+    problem, extra = load_problem(files[0])
+    for name in ("P", "q", "lb", "ub"):
+        np.testing.assert_array_equal(getattr(problem, name), getattr(seen[0], name))
+    assert (problem.A is None) == (seen[0].A is None) and (problem.soft is None) == (seen[0].soft is None)
+    if problem.soft is not None:
+        np.testing.assert_array_equal(problem.soft.G, seen[0].soft.G)
+    assert "primal infeasible" in str(extra["error"]) and extra["qpos"].shape == (service.controller.model.nq,)
+    assert qp.solve(problem).v.shape == (service.controller.model.nv,), "the problem read back is a problem the solver takes"
+    service._publish_detail()
+    assert node.detail["qp_dumps"] == 2 and node.detail["last_qp_dump"] == str(files[-1])
