@@ -25,7 +25,10 @@ class GaitSettings:
     FootstepSettings: 1 m in ~20 s. It needs qp.leg_velocity_scale 0.6: at 0.4 the swing foot's
     equality became infeasible (knee rate at its cap), the QP held and the NAO fell (8 cm foot
     strides, 1 m walk). 0.45 s + 0.15 s walked the long test walks but, tried together with faster
-    arms (qp.upper_velocity_scale 0.8), fell on punch and dance_a in scripts/bench_imitation_inprocess.py."""
+    arms (qp.upper_velocity_scale 0.8), fell on punch and dance_a in scripts/bench_imitation_inprocess.py.
+    Alone (arms as they are), 0.45 s + 0.15 s and 10 cm steps (footsteps.max_step_x_m), each and both,
+    left walk, kick and dance_a unchanged and moved punch by -.005 to +.012 (noise seeds 0-2): the
+    judged frames end before a faster walk would show (the clip's 1 s tail)."""
 
     single_s: float = 0.5
     double_s: float = 0.2

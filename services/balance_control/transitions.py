@@ -101,7 +101,10 @@ class TransitionSettings:
     margin_double_m / margin_single_m: support polygon shrink in double / single support.
     settle_s: the CoM stays inside the shrunk single-support polygon this long before the foot lifts.
     shift_zmp_m: largest cart-table ZMP excursion from the CoM path [m] during the shift (sets its
-    duration); shift_min_s / shift_max_s: bounds on the shift's duration [s]; com_height_m: the
+    duration; 3 and 3.5 cm, a 0.51 / 0.47 s shift, changed no clip's single-support figures by more
+    than .001 and put the physical CoM 37-59 mm outside the feet on walk and dance_a,
+    scripts/bench_imitation_inprocess.py --set transitions.shift_zmp_m=..., noise seeds 0-2);
+    shift_min_s / shift_max_s: bounds on the shift's duration [s]; com_height_m: the
     cart-table height used for it [m] (the NAO's CoM above its soles).
     lift_height_m: free-foot height after lifting; clearance_m: lowest free-foot height in single support.
     swing_speed: free-foot peak speed lifting, speed cap placing; lower_speed: its speed cap lowering
