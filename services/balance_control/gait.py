@@ -27,7 +27,7 @@ class GaitSettings:
     strides, 1 m walk). 0.45 s + 0.15 s walked the long test walks but, tried together with faster
     arms (qp.upper_velocity_scale 0.8), fell on punch and dance_a in scripts/bench_imitation_inprocess.py.
     Alone (arms as they are), 0.45 s + 0.15 s and 10 cm steps (footsteps.max_step_x_m), each and both,
-    left walk, kick and dance_a unchanged and moved punch by -.005 to +.012 (noise seeds 0-2): the
+    left walk, kick and dance_a unchanged and moved punch by -.004 to +.012 (noise seeds 0-2): the
     judged frames end before a faster walk would show (the clip's 1 s tail)."""
 
     single_s: float = 0.5
