@@ -181,6 +181,9 @@ def test_a_cyclic_clip_walked_three_cycles_on_keeps_walking_without_a_jump(clips
     assert step3.max() <= step1.max() + 1e-6, "a jump where one cycle joins the next"
     travel1 = np.linalg.norm((base1[-1] - base1[0])[[0, 2]])
     assert np.linalg.norm((base3[-1] - base3[0])[[0, 2]]) == pytest.approx(3 * travel1, rel=0.02)
+    starts = base3[:: n - 1]  # the cycle starts lie on one straight line: shifted, not turned (the clip's pelvis
+    offsets = np.diff(starts[:, [0, 2]], axis=0)  # ends 0.12 rad turned; carried on, the walk bent by that a cycle)
+    np.testing.assert_allclose(offsets, np.broadcast_to(offsets[0], offsets.shape), atol=1e-3)  # 1 mm: resampling, above
 
     def distances(p):
         return np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)

@@ -28,13 +28,14 @@ its sole is within ``ContactThresholds.height_m`` of the ground and its sole cen
 to ``rate_hz`` and placed facing the sensor (see placement.Placement).
 
 Cycles: a clip whose ``Loop`` is ``"wrap"`` (walk, run, …) is one gait cycle; ``cycles=N`` (or the
-name ``deepmimic:walk:cycles=N``) walks it N times on, as DeepMimic plays such clips: each cycle
-starts where the last ended, moved by the planar transform (turn about the vertical, shift on the
-ground) that takes the clip's first root frame to its last, so the subject keeps walking (and
-turning, if the cycle turns) instead of jumping back (what ``mimic replay --loop`` does: it
-restarts the recording). A cycle's last frame gives way to the next cycle's first: the clips do
-not close exactly (walk: the last pose is up to 0.24 rad off the first in a joint), and
-DeepMimic's own playback jumps there too. The subject is not kept within the Kinect's 4.5 m range.
+name ``deepmimic:walk:cycles=N``) walks it N times on, as DeepMimic and pybullet's deep_mimic play
+such clips (``computeCycleOffset``): cycle k is shifted by k times the root's travel from the first
+frame to the last, on the ground, so the subject keeps walking instead of jumping back (what
+``mimic replay --loop`` does: it restarts the recording). A shift, not a turn as well: the clips do
+not close exactly (walk's last frame has the pelvis turned 0.12 rad and a joint 0.24 rad off the
+first), and carrying that turn on would bend the walk into a circle; so at each seam the next
+cycle's first frame takes the last one's place and the pose jumps by that much in one frame, as in
+DeepMimic's own playback. The subject is not kept within the Kinect's 4.5 m range.
 """
 
 from __future__ import annotations
@@ -112,31 +113,18 @@ def _load_frames(path: Path) -> tuple[np.ndarray, str]:
     return frames, str(clip.get("Loop", "none"))
 
 
-def _heading(wxyz: np.ndarray) -> float:
-    """The root's heading about the vertical (DeepMimic y up, facing +x) [rad]: the angle of its x axis on the ground."""
-    forward = Rotation.from_quat(np.asarray(wxyz)[[1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
-    return float(np.arctan2(-forward[2], forward[0]))
-
-
 def _cycle(frames: np.ndarray, cycles: int) -> np.ndarray:
     """The clip's frames walked ``cycles`` times on (module docstring, Cycles): cycle k is the clip
-    moved by the k-th power of the planar transform from its first root frame to its last, whose
-    frame it replaces (each row's duration is the interval to the next row, so they carry over)."""
-    turn = _heading(frames[-1, 4:8]) - _heading(frames[0, 4:8])
-    c, s = np.cos(turn), np.sin(turn)
-    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about y (up) by `turn`
-    first, last = frames[0, 1:4] * [1.0, 0.0, 1.0], frames[-1, 1:4] * [1.0, 0.0, 1.0]
-    shift = last - rot @ first  # rot @ first + shift = last, on the ground
-    yaw_q = Rotation.from_rotvec([0.0, turn, 0.0])
-    parts, moved = [frames[:-1]], frames
-    for k in range(1, cycles):
-        moved = moved.copy()
-        moved[:, 1:4] = moved[:, 1:4] @ rot.T + shift
-        quats = (yaw_q * Rotation.from_quat(moved[:, [5, 6, 7, 4]])).as_quat()
-        moved[:, 4:8] = quats[:, [3, 0, 1, 2]]
-        parts.append(moved[:-1] if k < cycles - 1 else moved)
+    shifted on the ground by k times its root's travel from the first frame to the last, whose frame
+    it replaces (each row's duration is the interval to the next row, so they carry over)."""
     if cycles == 1:
         return frames
+    shift = (frames[-1, 1:4] - frames[0, 1:4]) * [1.0, 0.0, 1.0]  # on the ground (y up): the height stays
+    parts = [frames[:-1]]
+    for k in range(1, cycles):
+        moved = frames.copy()
+        moved[:, 1:4] += k * shift
+        parts.append(moved[:-1] if k < cycles - 1 else moved)
     return np.concatenate(parts)
 
 
