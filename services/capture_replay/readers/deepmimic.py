@@ -29,8 +29,9 @@ to ``rate_hz`` and placed facing the sensor (see placement.Placement).
 
 Cycles: a clip whose ``Loop`` is ``"wrap"`` (walk, run, …) is one gait cycle; ``cycles=N`` (or the
 name ``deepmimic:walk:cycles=N``) walks it N times on, as DeepMimic and pybullet's deep_mimic play
-such clips (``computeCycleOffset``): cycle k is shifted by k times the root's travel from the first
-frame to the last, on the ground, so the subject keeps walking instead of jumping back (what
+such clips (``humanoid_stable_pd.computeCycleOffset``): cycle k is shifted by k times the root's
+travel from the first frame to the last (on the ground: pybullet adds its small height change too,
+here left out so the feet stay on the floor), so the subject keeps walking instead of jumping back (what
 ``mimic replay --loop`` does: it restarts the recording). A shift, not a turn as well: the clips do
 not close exactly (walk's last frame has the pelvis turned 0.12 rad and a joint 0.24 rad off the
 first), and carrying that turn on would bend the walk into a circle; so at each seam the next
