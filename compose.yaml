@@ -79,6 +79,7 @@ services:
       <<: *control-env
       MIMIC_METHOD: ${MIMIC_METHOD:-ga_lvvj}
       MIMIC_UPPER_FRAME_BLEND: ${MIMIC_UPPER_FRAME_BLEND:-1.0}
+      MIMIC_HEADING_WINDOW_S: ${MIMIC_HEADING_WINDOW_S:-0.0}
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "motion-mapping"]}
 
   evaluation:

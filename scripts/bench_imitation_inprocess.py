@@ -64,7 +64,8 @@ from services.capture_replay.readers import read_recording  # noqa: E402
 from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
 from services.evaluation.similarity import align_lower_torso, similarity  # noqa: E402
 from services.motion_mapping.mapper import MapperSettings, MotionMapper  # noqa: E402
-from services.motion_mapping.mode_switch import SupportMode  # noqa: E402
+from services.motion_mapping.locomotion import LocomotionSettings  # noqa: E402
+from services.motion_mapping.mode_switch import ModeSwitchSettings, SupportMode  # noqa: E402
 from services.simulation.physics import Simulator  # noqa: E402
 from services.simulation.support import signed_distance_inside  # noqa: E402
 from shared.robots.nao import NAO_JOINTS, joint_limits  # noqa: E402
@@ -365,6 +366,8 @@ def main() -> int:
     parser.add_argument("--upper-frame-blend", type=float, default=1.0,
                         help="motion-mapping's upper_frame_blend: arms and head read this far from the person's lower "
                              "torso (0) to the upper torso (1, GA-LVVJ)")
+    parser.add_argument("--heading-window-s", type=float, default=0.0,
+                        help="motion-mapping's heading_window_s: a loop start's heading is the mean hip line over this long (0: seed 2)")
     parser.add_argument("--json", default=None, help="write the summaries here")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="override BalanceSettings fields (floats, or strings: walk_stop=off), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
@@ -375,7 +378,8 @@ def main() -> int:
     for clip in args.clips:
         seq = read_recording(f"deepmimic:{clip}")
         noisy = apply_noise(seq, noise, seed=args.seed)
-        mapping = MapperSettings(upper_frame_blend=args.upper_frame_blend)
+        mapping = MapperSettings(upper_frame_blend=args.upper_frame_blend,
+                                 mode=ModeSwitchSettings(locomotion=LocomotionSettings(heading_window_s=args.heading_window_s)))
         rows, clean = map_stream(noisy, args.passes, mapping), map_stream(seq, args.passes, mapping)
         switches = sum(r[4] is not None for r in rows)
         false = false_switches(rows, clean)

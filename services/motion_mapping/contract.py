@@ -20,6 +20,10 @@ class Settings(ServiceSettings):
         1.0, ge=0.0, le=1.0,
         description="GA-LVVJ: read the arms and the head in a frame this far from the person's lower torso (0: arm "
                     "directions as seen from the ground, best WBF) to the upper torso (1: seed 2, best LLF)")
+    heading_window_s: float = Field(
+        0.0, ge=0.0, le=5.0,
+        description="locomotion: a loop start's heading is the mean hip-line angle over this many seconds before it "
+                    "(0: the hip line of that frame, seed 2 eq. 24; 1 s takes the gait's hip swing out of each loop's turn)")
     use_contacts: bool = Field(True, description="drive the support mode by FSR foot contacts when the recording has them")
     contacts_max_age_s: float = Field(0.2, gt=0, description="foot contacts older than this are ignored [s]")
     mode_period_s: float = Field(1.0, gt=0, description="republish the current mode at least this often [s]")

@@ -6,10 +6,21 @@ Y to the left (-V'_p17-21: the seed's hip vector points left -> right, and eq. 3
 angle measured from -V'_p17-21 gives Δy > 0 to the left) and Z up, so ω > 0 is a
 counterclockwise turn seen from above, as the seed says. The seed gives no values for ω0, d0 or
 the loop length; the defaults below are ours.
+
+Heading window (``LocomotionSettings.heading_window_s``, 0 = the seed): eq. 24 compares the hip
+line of two single frames, but a walking person's hips swing ±7° about the way they go (DeepMimic
+walk), and loop starts 1 s apart fall at different phases of a 1.27 s gait cycle, so each loop's ω
+was off by up to 0.22 rad on a straight walk (``deepmimic:walk:cycles=4``, noise on) and the robot
+drifted sideways. With a window W > 0 the heading of a loop start is the mean of the hip line's
+angle over the last W seconds (unwrapped frame to frame, so a spin faster than half a turn a loop
+is not folded back into (-π, π]), and that mean direction also orients the loop's base frame
+(eqs. 25, 29-33). The price: a turn is reported about W/2 later.
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -25,16 +36,21 @@ class LocomotionSettings:
     d0_m: displacement threshold d0 [m], met by both feet.
     loop_period_s: length of a locomotion loop [s] (a whole number of motion loops).
     up: the vertical in the skeleton's frame.
+    heading_window_s: 0: a loop start's heading is its hip line (eq. 24); > 0: the mean hip-line
+        angle over this many seconds before it (module docstring).
     """
 
     omega0_rad: float = 0.26
     d0_m: float = 0.10
     loop_period_s: float = 1.0
     up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    heading_window_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.omega0_rad > 0 and self.d0_m > 0 and self.loop_period_s > 0):
             raise ValueError(f"omega0_rad, d0_m and loop_period_s must be > 0, got {self}")
+        if not self.heading_window_s >= 0:
+            raise ValueError(f"heading_window_s must be >= 0 [s], got {self.heading_window_s}")
 
 
 class LocomotionStep(NamedTuple):
@@ -77,16 +93,47 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
 
 
-def locomotion_step(previous: np.ndarray, current: np.ndarray, settings: LocomotionSettings = LocomotionSettings()) -> LocomotionStep:
-    """Eqs. 24-33 between the (25, 3) skeletons at the starts of two locomotion loops."""
+def _reference(up: np.ndarray) -> np.ndarray:
+    """A fixed horizontal unit vector the hip-line angles are measured from."""
+    e = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    e = _flat(e, up)
+    return e / np.linalg.norm(e)
+
+
+def hip_angle(positions: np.ndarray, up: np.ndarray) -> float:
+    """The hip line's (HipLeft -> HipRight) angle about ``up`` from ``_reference`` (right-handed) [rad]."""
+    v = _flat(positions[J["HipRight"]] - positions[J["HipLeft"]], up)
+    e = _reference(up)
+    return float(np.arctan2(np.dot(up, np.cross(e, v)), np.dot(e, v)))
+
+
+def _direction(angle: float, up: np.ndarray) -> np.ndarray:
+    """The horizontal unit vector at ``angle`` about ``up`` from ``_reference``."""
+    e = _reference(up)
+    return np.cos(angle) * e + np.sin(angle) * np.cross(up, e)
+
+
+def locomotion_step(previous: np.ndarray, current: np.ndarray, settings: LocomotionSettings = LocomotionSettings(),
+                    headings: tuple[float, float] | None = None) -> LocomotionStep:
+    """Eqs. 24-33 between the (25, 3) skeletons at the starts of two locomotion loops.
+
+    ``headings``: the two loop starts' hip-line angles (``hip_angle``; e.g. window means, see the
+    module docstring) used instead of the frames' own hip lines: ω is their difference and the
+    previous one orients the base frame.
+    """
     up = np.asarray(settings.up, dtype=float)
     up = up / np.linalg.norm(up)
-    vp = _flat(previous[J["HipRight"]] - previous[J["HipLeft"]], up)  # V'_p17-21
-    vc = _flat(current[J["HipRight"]] - current[J["HipLeft"]], up)  # V'_c17-21
-    n_plt = np.cross(up, vp)  # eq. 25: the previous base frame's X axis
-    omega = _angle(vc, vp)  # eq. 24
-    if _angle(vc, n_plt) > np.pi / 2:  # eqs. 26-27
-        omega = -omega
+    if headings is None:
+        vp = _flat(previous[J["HipRight"]] - previous[J["HipLeft"]], up)  # V'_p17-21
+        vc = _flat(current[J["HipRight"]] - current[J["HipLeft"]], up)  # V'_c17-21
+        n_plt = np.cross(up, vp)  # eq. 25: the previous base frame's X axis
+        omega = _angle(vc, vp)  # eq. 24
+        if _angle(vc, n_plt) > np.pi / 2:  # eqs. 26-27
+            omega = -omega
+    else:
+        vp = _direction(headings[0], up)
+        n_plt = np.cross(up, vp)
+        omega = float(headings[1] - headings[0])
     vpc = _flat(current[J["SpineBase"]] - previous[J["SpineBase"]], up)  # V'_p-c
     dist = float(np.linalg.norm(vpc))  # eq. 28
     if dist > 0.0:
@@ -111,6 +158,24 @@ class LocomotionLoop:
         self.settings = settings
         self._start: float | None = None
         self._ref: np.ndarray | None = None
+        self._up = np.asarray(settings.up, dtype=float) / np.linalg.norm(settings.up)
+        self._angles: deque[tuple[float, float]] = deque()  # (time, unwrapped hip angle) within the heading window
+        self._ref_heading: float | None = None
+
+    def _heading(self, positions: np.ndarray, time_s: float) -> float | None:
+        """Record this frame's hip angle (unwrapped against the last) and return the window's mean, or
+        None without a window."""
+        window = self.settings.heading_window_s
+        if window <= 0:
+            return None
+        a = hip_angle(positions, self._up)
+        if self._angles:
+            last = self._angles[-1][1]
+            a = last + math.remainder(a - last, 2 * math.pi)
+        self._angles.append((time_s, a))
+        while self._angles[0][0] < time_s - window + 1e-9:
+            self._angles.popleft()
+        return sum(v for _, v in self._angles) / len(self._angles)
 
     @property
     def reference(self) -> np.ndarray | None:
@@ -129,11 +194,13 @@ class LocomotionLoop:
 
     def step(self, positions: np.ndarray, time_s: float) -> LocomotionStep | None:
         """Feed one motion loop; returns the step when a new locomotion loop starts, else None."""
+        heading = self._heading(positions, time_s)
         if self._start is None:
-            self._start, self._ref = time_s, np.array(positions, dtype=float)
+            self._start, self._ref, self._ref_heading = time_s, np.array(positions, dtype=float), heading
             return None
         if time_s - self._start < self.settings.loop_period_s - 1e-9:
             return None
-        out = locomotion_step(self._ref, positions, self.settings)
-        self._start, self._ref = time_s, np.array(positions, dtype=float)
+        headings = None if heading is None else (self._ref_heading, heading)
+        out = locomotion_step(self._ref, positions, self.settings, headings)
+        self._start, self._ref, self._ref_heading = time_s, np.array(positions, dtype=float), heading
         return out

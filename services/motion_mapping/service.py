@@ -10,7 +10,8 @@ import numpy as np
 
 from services.motion_mapping.contract import CONTRACT, Settings
 from services.motion_mapping.mapper import MapperSettings, MotionMapper
-from services.motion_mapping.mode_switch import SupportMode
+from services.motion_mapping.locomotion import LocomotionSettings
+from services.motion_mapping.mode_switch import ModeSwitchSettings, SupportMode
 from shared.bus import Node
 from shared.messages import FootContacts, SkeletonFrame
 from shared.robots import nao
@@ -27,8 +28,11 @@ class MotionMapping:
 
     def __init__(self, node: Node, settings: Settings) -> None:
         self.node, self.settings = node, settings
-        self.mapper = MotionMapper(nao.joint_limits(), MapperSettings(method=settings.method, upper_frame_blend=settings.upper_frame_blend))
-        node.detail["mapping"] = {"method": settings.method, "upper_frame_blend": settings.upper_frame_blend}
+        mode = ModeSwitchSettings(locomotion=LocomotionSettings(heading_window_s=settings.heading_window_s))
+        self.mapper = MotionMapper(nao.joint_limits(), MapperSettings(method=settings.method, upper_frame_blend=settings.upper_frame_blend,
+                                                                      mode=mode))
+        node.detail["mapping"] = {"method": settings.method, "upper_frame_blend": settings.upper_frame_blend,
+                                  "heading_window_s": settings.heading_window_s}
         self.targets = node.publisher("nao/targets")
         self.mode = node.publisher("nao/mode")
         self.walk = node.publisher("nao/walk")

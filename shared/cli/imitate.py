@@ -209,7 +209,7 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     report = write_report(folder / "run.mcap", folder, ReportSettings(video=args.video, video_frames=args.video_frames))
     s = report.summary
     s["messages_logged"], s["balance_control"] = count, balance
-    s["mapping"] = _health(session, keys, "motion-mapping").get("detail", {}).get("mapping")  # method, upper_frame_blend
+    s["mapping"] = _health(session, keys, "motion-mapping").get("detail", {}).get("mapping")  # method, upper_frame_blend, heading_window_s
     s["balance_control_this_clip"] = {k: balance[k] - before.get(k, 0) for k in _COUNTERS if isinstance(balance.get(k), int)}
     (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
     return s

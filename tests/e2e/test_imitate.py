@@ -42,7 +42,7 @@ def test_one_command_imitates_a_clip_in_physics_and_writes_the_run_folder(tmp_pa
     assert sim["source"] == "reports" and sim["all"]["frames"] >= s["frames"] - 3
     assert 0.5 < sim["all"]["wbf_mean"] <= 1 and 0.5 < sim["all"]["llf_mean"] <= 1
     assert s["balance_control"]["bypass"] is False and s["balance_control"]["resets"] >= 1
-    assert s["mapping"] == {"method": "ga_lvvj", "upper_frame_blend": 1.0}  # the mapping the clip ran with
+    assert s["mapping"] == {"method": "ga_lvvj", "upper_frame_blend": 1.0, "heading_window_s": 0.0}  # the mapping the clip ran with
     for name in [*FIGURES.values(), "report.md", "joint_errors.md", "joints.csv", "modes.csv", "video.mp4"]:
         assert (folder / name).stat().st_size > 0, name
     video = imageio.get_reader(folder / "video.mp4")

@@ -83,3 +83,52 @@ def test_the_loop_reports_once_per_period_over_a_scripted_walk_and_turn():
     assert a.dx_m == pytest.approx(0.3, abs=1e-9) and a.move and not a.turn
     assert b.dx_m == pytest.approx(0.3, abs=1e-9)
     assert c.omega_rad == pytest.approx(0.6, abs=1e-9) and c.turn
+
+
+def test_given_the_frames_own_hip_angles_the_heading_path_is_the_seeds_step():
+    """locomotion_step(headings=) with each frame's hip_angle gives eqs. 24-33's step (the sign conventions agree)."""
+    from services.motion_mapping.locomotion import hip_angle
+
+    up = np.array([0.0, 1.0, 0.0])
+    for a, b in [(body(0, 0, 0.2), body(0.3, 0.1, 0.9)), (body(0.5, -0.2, -1.0), body(0.1, 0.4, -2.5)), (body(0, 0, 3.0), body(0.2, 0, -3.0))]:
+        seed = locomotion_step(a, b)
+        given = locomotion_step(a, b, headings=(hip_angle(a, up), hip_angle(b, up)))
+        assert math.remainder(given.omega_rad - seed.omega_rad, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)  # angles, not unwrapped
+        np.testing.assert_allclose(given[1:5], seed[1:5], atol=1e-9)
+
+
+def _spin(turn_per_s: float, seconds: float = 1.0, rate: float = 30.0) -> list[tuple[np.ndarray, float]]:
+    """A body turning on the spot at ``turn_per_s`` [rad/s], sampled at ``rate``."""
+    return [(body(0, 0, turn_per_s * k / rate), k / rate) for k in range(int(seconds * rate) + 1)]
+
+
+def _steps(frames, window: float):
+    loop = LocomotionLoop(LocomotionSettings(heading_window_s=window))
+    return [s for s in (loop.step(p, t) for p, t in frames) if s is not None]
+
+
+def test_a_heading_window_takes_a_sway_out_of_each_loops_turn():
+    """A walker facing one way whose hips sway ±7° at 0.79 Hz (a 1.27 s gait cycle): the seed's
+    single-frame hip lines give loop turns of up to ~0.15 rad, a 1 s window less than a third of that
+    (the window is not a whole gait cycle, so some sway is left)."""
+    frames = []
+    for k in range(int(6 * 30) + 1):
+        t = k / 30
+        frames.append((body(1.0 * t, 0.0, math.radians(7) * math.sin(2 * math.pi * t / 1.27)), t))
+    seed, windowed = _steps(frames, 0.0), _steps(frames, 1.0)
+    assert len(seed) == len(windowed) == 6
+    worst_seed = max(abs(s.omega_rad) for s in seed)
+    assert worst_seed > 0.12
+    assert max(abs(s.omega_rad) for s in windowed) < worst_seed / 3
+    assert all(s.dx_m == pytest.approx(1.0, abs=0.02) for s in windowed)
+
+
+def test_a_heading_window_sees_a_fast_spin_the_way_it_turns():
+    """A spin of -300° in 1 s: the seed's atan2 folds it into +60° (the robot would turn the other
+    way); the window's unwrapped mean turns the right way."""
+    frames = _spin(math.radians(-300))
+    (seed,), (windowed,) = _steps(frames, 0.0), _steps(frames, 1.0)
+    assert seed.omega_rad == pytest.approx(math.radians(60), abs=1e-6)
+    assert windowed.omega_rad < -math.pi / 2
+    with pytest.raises(ValueError, match="heading_window_s"):
+        LocomotionSettings(heading_window_s=-1.0)

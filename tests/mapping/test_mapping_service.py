@@ -93,7 +93,7 @@ def test_the_upper_frame_blend_flag_reads_the_arms_in_the_pelvis_frame(session, 
     points[chest] = (points[chest] - pivot) @ Rotation.from_rotvec([0.0, 0.4, 0.0]).as_matrix().T + pivot
     expected = MotionMapper(joint_limits(), MapperSettings(upper_frame_blend=0.0)).step(points, 0.0).angles
     svc = start_service(*SERVICE, "--upper-frame-blend", "0")
-    assert svc.health(session)["detail"]["mapping"] == {"method": "ga_lvvj", "upper_frame_blend": 0.0}
+    assert svc.health(session)["detail"]["mapping"] == {"method": "ga_lvvj", "upper_frame_blend": 0.0, "heading_window_s": 0.0}
     targets = collect("mimic/nao/targets")
     pub = session.declare_publisher("mimic/capture/skeleton")
     time.sleep(0.3)
