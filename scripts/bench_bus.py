@@ -24,12 +24,15 @@ Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
 from __future__ import annotations
 
 import argparse
+import contextlib
+import socket
 import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -147,6 +150,23 @@ def _send(endpoint: str, mode: str, rate_hz: float, n: int, priority: int) -> No
             node.close()
 
 
+@contextlib.contextmanager
+def private_router(priority: int) -> Iterator[str]:
+    """A router of its own (``python -m shared.router`` at SCHED_FIFO ``priority``) on a free local
+    port for the benchmark's length; yields its endpoint."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint,
+                               "--realtime-priority", str(priority)], cwd=ROOT, stderr=subprocess.DEVNULL)
+    try:
+        wait_for_endpoint(endpoint, 15)
+        yield endpoint
+    finally:
+        router.terminate()
+        router.wait(10)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
@@ -163,15 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.role == "sub":
         subscriber(args.endpoint, args.mode, args.out, args.realtime_priority)
         return 0
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
-    router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint,
-                               "--realtime-priority", str(args.router_realtime_priority)], cwd=ROOT, stderr=subprocess.DEVNULL)
-    try:
-        wait_for_endpoint(endpoint, 15)
+    with private_router(args.router_realtime_priority) as endpoint:
         payload = len(SkeletonFrame.build(**_frame_fields(0)).model_dump_json())
         print(f"one hop through the router ({endpoint}), skeleton frame ≈ {payload} B as JSON; {args.seconds:g} s per rate; "
               f"SCHED_FIFO priority router {args.router_realtime_priority}, subscriber {args.realtime_priority}, "
@@ -191,9 +203,6 @@ def main(argv: list[str] | None = None) -> int:
             for rate in args.rates:
                 print(f"median ratio at {rate:g} Hz: mimic/raw {medians[('mimic', rate)] / medians[('raw', rate)]:.2f}x, "
                       f"inline/raw {medians[('inline', rate)] / medians[('raw', rate)]:.2f}x")
-    finally:
-        router.terminate()
-        router.wait(10)
     return 0
 
 

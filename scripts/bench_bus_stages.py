@@ -22,7 +22,6 @@ Usage: .venv/bin/python scripts/bench_bus_stages.py [--pairs 3] [--seconds 8] [-
 from __future__ import annotations
 
 import argparse
-import socket
 import subprocess
 import sys
 import tempfile
@@ -41,7 +40,7 @@ import bench_bus as bb  # noqa: E402  (the bench's contract, frames and stop key
 from shared import codec  # noqa: E402
 from shared.bus import Node, zenoh_config  # noqa: E402
 from shared.realtime import set_realtime  # noqa: E402
-from shared.router import REALTIME_PRIORITY, wait_for_endpoint  # noqa: E402
+from shared.router import REALTIME_PRIORITY  # noqa: E402
 from shared.settings import ServiceSettings  # noqa: E402
 
 STAGES = ("build+encode", "put", "transit", "decode", "hop")
@@ -136,15 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.role == "sub":
         subscriber(args.endpoint, args.out)
         return 0
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
-    router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint,
-                               "--realtime-priority", str(REALTIME_PRIORITY)], cwd=ROOT, stderr=subprocess.DEVNULL)
     n = int(args.rate * args.seconds)
     summary: dict[bool, list[dict[str, tuple[float, float]]]] = {True: [], False: []}
-    try:
-        wait_for_endpoint(endpoint, 15)
+    with bb.private_router(REALTIME_PRIORITY) as endpoint:
         print(f"SkeletonFrame at {args.rate:g} Hz, {args.seconds:g} s a run, {args.pairs} express on/off pairs; p50 / p99 [ms]")
         print(f"{'run':<14}" + "".join(f"{s:>18}" for s in STAGES) + f"{'lost':>6}")
         with tempfile.TemporaryDirectory() as tmp:
@@ -160,9 +153,6 @@ def main(argv: list[str] | None = None) -> int:
         for express in (True, False):
             med = {s: np.median([r[s] for r in summary[express]], axis=0) for s in STAGES}
             print(f"{'median ' + ('on' if express else 'off'):<14}" + "".join(f"{a:>9.3f}/{b:<8.3f}" for a, b in med.values()))
-    finally:
-        router.terminate()
-        router.wait(10)
     return 0
 
 
