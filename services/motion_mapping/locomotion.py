@@ -10,8 +10,8 @@ the loop length; the defaults below are ours.
 Heading window (``LocomotionSettings.heading_window_s``, 0 = the seed): eq. 24 compares the hip
 line of two single frames, but a walking person's hips swing ±7° about the way they go (DeepMimic
 walk), and loop starts 1 s apart fall at different phases of a 1.27 s gait cycle, so each loop's ω
-was off by up to 0.22 rad on a straight walk (``deepmimic:walk:cycles=4``, noise on) and the robot
-drifted sideways. With a window W > 0 the heading of a loop start is the mean of the hip line's
+was off by up to 0.22 rad on a straight walk (``deepmimic:walk:cycles=4``, noise on: the robot
+ended that 5 m walk turned 0.17 rad; with W = 1 s, -0.05 rad). With a window W > 0 the heading of a loop start is the mean of the hip line's
 angle over the last W seconds (unwrapped frame to frame, so a spin faster than half a turn a loop
 is not folded back into (-π, π]), and that mean direction also orients the loop's base frame
 (eqs. 25, 29-33). The price: a turn is reported about W/2 later.
