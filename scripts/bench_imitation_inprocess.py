@@ -1,7 +1,12 @@
 """In-process imitation benchmark: clip -> Kinect noise -> MotionMapper -> BalanceController -> MuJoCo, QP vs bypass.
 
     MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation_inprocess.py [--clips walk kick punch dance_a]
-        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--tilt on|off|both] [--upper-frame-blend B] [--json out.json]
+        [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--tilt on|off|both] [--upper-frame-blend B]
+        [--heading-window-s W] [--json out.json]
+
+Clips are DeepMimic names, ``walk:cycles=4`` included (capture_replay.readers.deepmimic, Cycles).
+Walk commands reach the controller as balance-control passes them: cut to the planner's limits
+(footsteps.split) and queued (BalanceController.queue_walk).
 
 The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
 simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
