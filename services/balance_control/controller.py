@@ -251,6 +251,7 @@ class BalanceController:
         self._k = 0
         self._walks: deque[WalkCommand] = deque()  # waiting to be walked, the next first (queue_walk)
         self.walks_dropped = 0  # commands dropped on a full queue (BalanceSettings.walk_queue_max)
+        self._chain_height: float | None = None  # CoM height of the walks back to back (_walk_com)
         self._planning: tuple[WalkCommand, Iterator[Gait | None]] | None = None  # a staged plan of `pending`
         self._planned: Gait | None = None
         self._told_walking = False  # the mode messages said walking since the last stop (walk_stop)
@@ -289,6 +290,7 @@ class BalanceController:
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
         self.gait, self.initialized = None, True
         self._walks.clear()
+        self._chain_height = None
         self._planning = self._planned = None
         self._told_walking = False
         self._leg_blend = 1.0
@@ -430,6 +432,8 @@ class BalanceController:
         if self.gait is not None and self.gait.done(self._k):
             self.gait = None
             self.machine.phase = Phase.DOUBLE
+            if not self._walks:
+                self._chain_height = None  # the next walk starts a chain of its own
         self._double_s = self._double_s + self.settings.dt_s if plan.phase == Phase.DOUBLE else 0.0
         self._last_sides, self._last_measured = plan.polygon or plan.fixed, measured
         com = qp.com()
@@ -499,6 +503,7 @@ class BalanceController:
         if self.gait is not None:
             self.gait.stop(self._k, self.target_stance if self.settings.walk_stop_at_targets else None)
         self._walks.clear()
+        self._chain_height = None
 
     def _plan_walk(self, command: WalkCommand) -> Gait | None:
         """The gait of ``command`` from the fixed feet and the CoM of this period, or None while it is
@@ -508,7 +513,7 @@ class BalanceController:
             feet = {s: self.refs.get(s, self.feet.pose(d, s)) for s in SIDES}
             steps = {s: Footstep(s, float(f.position[0]), float(f.position[1]), f.yaw) for s, f in feet.items()}
             offsets = {s: self.feet.sole_offset(s) for s in SIDES}
-            stages = Gait.in_stages(steps["left"], steps["right"], command, self.qp.com(), self.ground_z, offsets,
+            stages = Gait.in_stages(steps["left"], steps["right"], command, self._walk_com(), self.ground_z, offsets,
                                     self.settings.dt_s, self.settings.gait)
             self._planning, self._planned = (command, stages), None
         if self._planned is None:
@@ -519,12 +524,26 @@ class BalanceController:
                     break
         return self._planned
 
+    def _walk_com(self) -> np.ndarray:
+        """The CoM a walk is planned from: the model's now, at the height of the chain's first walk when
+        it follows another back to back (walks queued while one ran). Each walk holds the CoM at the
+        height it started at, and each ended ~1.5-2 mm higher than that: re-measured per walk, the
+        height ratcheted up 5.5 mm over a five-walk chain (deepmimic:walk:cycles=4), the knees
+        straightening walk by walk."""
+        com = self.qp.com()
+        if self._chain_height is not None:
+            com = com.copy()
+            com[2] = self._chain_height
+        return com
+
     def _start_walk(self, gait: Gait) -> None:
         self._planning = self._planned = None
         if gait.steps:
-            gait.rebase(self.qp.com())  # planned from the CoM of the period its planning began in
+            gait.rebase(self._walk_com())  # planned from the CoM of the period its planning began in
             self.gait, self._k = gait, 0
             self.machine.phase = Phase.WALK
+            if self._chain_height is None:
+                self._chain_height = gait.com_height
 
     def _fix_feet(self, plan: TickPlan) -> None:
         """Keep references for fixed feet; a foot that just became fixed is pinned flat on the ground."""

@@ -454,3 +454,31 @@ def test_split_cuts_a_walk_into_the_fewest_equal_pieces_within_limits_that_compo
         split(WalkCommand(math.inf, 0.0, 0.0), limits, most=5)
     with pytest.raises(ModelError, match="full circle"):
         split(WalkCommand(0.0, 0.0, 7.0), limits, most=5)
+
+
+def test_walks_back_to_back_keep_the_first_walks_com_height_and_a_new_chain_measures_it_again() -> None:
+    """BalanceController._walk_com: each walk holds the CoM at the height it starts at and ends a
+    little higher; a walk that follows another back to back keeps the chain's first height (re-measured
+    per walk, the height ratcheted up 5.5 mm over five walks), a walk after the chain ended measures anew."""
+    ctrl = BalanceController()
+    ctrl.reset()
+    first = start_walk(ctrl, WalkCommand(0.2, 0.0, 0.0))
+    ctrl.step(None, "double", WalkCommand(0.2, 0.0, 0.0))  # arrives while the first walks: a chain
+    for _ in range(3000):
+        if ctrl.gait is not None and ctrl.gait is not first:
+            break
+        ctrl.step(None, "double")
+    second = ctrl.gait
+    assert second is not None and second is not first, "the queued walk did not start"
+    assert abs(float(ctrl.qp.com()[2]) - first.com_height) > 5e-4, "the CoM did not move off the first height: the test means nothing"
+    assert second.com_height == first.com_height
+    for _ in range(3000):
+        if ctrl.gait is None:
+            break
+        ctrl.step(None, "double")
+    assert ctrl.gait is None
+    for _ in range(100):  # stand: the chain is over
+        ctrl.step(None, "double")
+    standing = float(ctrl.qp.com()[2])
+    third = start_walk(ctrl, WalkCommand(0.1, 0.0, 0.0))
+    assert third.com_height == pytest.approx(standing, abs=1e-4) and third.com_height != first.com_height
