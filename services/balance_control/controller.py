@@ -528,8 +528,8 @@ class BalanceController:
         """The CoM a walk is planned from: the model's now, at the height of the chain's first walk when
         it follows another back to back (walks queued while one ran). Each walk holds the CoM at the
         height it started at, and each ended ~1.5-2 mm higher than that: re-measured per walk, the
-        height ratcheted up 5.5 mm over a five-walk chain (deepmimic:walk:cycles=4), the knees
-        straightening walk by walk."""
+        height ratcheted up 5.5 mm over a five-walk chain (deepmimic:walk:cycles=4; held, the five
+        starts stay within 2 mm)."""
         com = self.qp.com()
         if self._chain_height is not None:
             com = com.copy()
