@@ -6,7 +6,7 @@
 
 Clips are DeepMimic names, ``walk:cycles=4`` included (capture_replay.readers.deepmimic, Cycles).
 Walk commands reach the controller as balance-control passes them: cut to the planner's limits
-(footsteps.split) and queued (BalanceController.queue_walk).
+(BalanceController.walk_pieces) and queued (BalanceController.queue_walk).
 
 The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
 simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
@@ -60,7 +60,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState  # noqa: E402
-from services.balance_control.footsteps import WalkCommand, split  # noqa: E402
+from services.balance_control.footsteps import WalkCommand  # noqa: E402
 from services.balance_control.qp import QpSettings  # noqa: E402
 from services.balance_control.support import support_sides  # noqa: E402
 from services.balance_control.transitions import flat  # noqa: E402
@@ -79,12 +79,6 @@ PERIOD_S = 0.01
 MODE_NAMES = {SupportMode.DOUBLE: "double", SupportMode.SINGLE_LEFT: "left", SupportMode.SINGLE_RIGHT: "right",
               SupportMode.WALKING: "walking"}
 PHASE = {"double": "D", "left": "S", "right": "S", "walking": "W"}
-
-
-def _pieces(walk: WalkCommand, settings: BalanceSettings) -> list[WalkCommand]:
-    """The balance service's rule (BalanceControl._pieces): a walk beyond the planner's largest command
-    is cut into equal SE(2) pieces that add up to it, at most as many as the controller holds."""
-    return split(walk, settings.gait.footsteps.max_command, settings.walk_queue_max + 1)
 
 
 def map_stream(seq, passes: int, mapper_settings: MapperSettings = MapperSettings()):
@@ -144,7 +138,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
                 _, _, targets, mode, _, w, lean = rows[nxt]
                 lean = lean if tilt else None
                 if w is not None and not bypass:
-                    walks.extend(_pieces(w, settings))
+                    walks.extend(ctrl.walk_pieces(w))  # balance-control's rule
                 pending_eval = nxt
                 nxt += 1
         snap = sim.snapshot()

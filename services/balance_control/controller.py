@@ -11,7 +11,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance, compose, within_limits
+from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance, compose, split, within_limits
 from services.balance_control.gait import Gait, GaitSettings, preview_model
 from services.balance_control.preview import closed_loop
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, rotation_error
@@ -321,6 +321,15 @@ class BalanceController:
             self._walks.append(command)
         else:
             self.walks_dropped += 1
+
+    def walk_pieces(self, command: WalkCommand) -> list[WalkCommand]:
+        """``command`` as walks the footstep planner takes (footsteps.split), at most as many as the
+        controller holds (the one under way and walk_queue_max waiting).
+
+        Raises:
+            ModelError: it would take more walks than that, is not finite, or turns a full circle.
+        """
+        return split(command, self.settings.gait.footsteps.max_command, self.settings.walk_queue_max + 1)
 
     def drop_walks(self) -> None:
         """Forget every walk waiting (not the one under way)."""

@@ -144,7 +144,7 @@ def plan_footsteps(
         ModelError: a non-finite command or one beyond max_command.
     """
     cmd = np.array(command, dtype=float)
-    if cmd.shape != (3,) or not np.all(np.isfinite(cmd)) or np.any(np.abs(cmd) > settings.max_command):
+    if cmd.shape != (3,) or not np.all(np.isfinite(cmd)) or not within_limits(command, settings.max_command):
         raise ModelError(f"walk command must be 3 finite numbers within ±{settings.max_command}, got {command}")
     yaw0 = wrap(left.yaw + 0.5 * wrap(right.yaw - left.yaw))
     mid0 = np.array([(left.x + right.x) / 2, (left.y + right.y) / 2])

@@ -39,7 +39,7 @@ import numpy as np
 
 from services.balance_control.contract import CONTRACT, Settings
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState
-from services.balance_control.footsteps import WalkCommand, split
+from services.balance_control.footsteps import WalkCommand
 from services.balance_control.qp import save_problem
 from shared.bus import Node
 from shared.errors import MimicError, ModelError
@@ -71,7 +71,7 @@ class BalanceControl:
         self._targets_new = False
         self._state: tuple[float, RobotState] | None = None
         self._mode = "double"
-        self._walk: list[WalkCommand] = []  # planner-sized walks, in arrival order (_pieces)
+        self._walk: list[WalkCommand] = []  # planner-sized walks, in arrival order (BalanceController.walk_pieces)
         self._started = time.monotonic()
         self._reinit_after: float | None = None  # monotonic time from which a state may re-initialise
         self._origin: float | None = None
@@ -108,7 +108,7 @@ class BalanceControl:
                 self.walks_ignored += 1
                 return
         try:
-            pieces = self._pieces(WalkCommand(message.dx_m, message.dy_m, message.dtheta_rad))
+            pieces = self.controller.walk_pieces(WalkCommand(message.dx_m, message.dy_m, message.dtheta_rad))
         except ModelError as exc:
             self.node.reject(self.node.keys.topic("nao/walk"), str(exc))
             return
@@ -266,18 +266,6 @@ class BalanceControl:
             return
         self.qp_dumps.append(str(path))
         log.info("failed balance QP written to %s", path)
-
-    def _pieces(self, walk: WalkCommand) -> list[WalkCommand]:
-        """The command as walks the footstep planner takes (footsteps.split: one beyond its
-        ±max_command is cut into equal SE(2) pieces that add up to it, counted in walks_split), at
-        most as many as the robot holds (the one under way and walk_queue_max waiting).
-
-        Raises:
-            ModelError: it would take more walks than that (a person does not travel 5 m in one
-                loop: a bad command), or it turns a full circle or more.
-        """
-        settings = self.controller.settings
-        return split(walk, settings.gait.footsteps.max_command, settings.walk_queue_max + 1)
 
     def _publish_detail(self) -> None:
         def pct(values: deque[float], q: float) -> float | None:
