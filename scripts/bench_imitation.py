@@ -38,6 +38,9 @@ def _latency_rows(label: str, summary: dict) -> list[str]:
         r = summary["latency_ms"][hop]
         p50, p99 = (f"{r[k]:7.2f}" if r[k] is not None else "      –" for k in ("p50", "p99"))
         rows.append(f"  {label:<14} {hop:<20} p50 {p50} ms  p99 {p99} ms  (n={r['count']})")
+    c = summary.get("balance_control_this_clip", {})
+    rows.append(f"  {label:<14} falls {summary.get('falls')}, QP: {c.get('solver_relaxed')} periods "
+                f"solved relaxed, {c.get('solver_failures')} held of {c.get('steps')}")
     return rows
 
 
@@ -110,7 +113,7 @@ def main() -> int:
         la, lb = qp["latency_ms"]["capture_to_command"], by["latency_ms"]["capture_to_command"]
         print(f"    capture->command p50/p99 [ms] {_f(la['p50'])}/{_f(la['p99'])} | {_f(lb['p50'])}/{_f(lb['p99'])}")
         c = qp["balance_control_this_clip"]
-        print(f"    QP: {c.get('solver_failures')} failed periods (held) of {c.get('steps')}, {c.get('walks_received')} walk "
+        print(f"    QP: {c.get('solver_relaxed')} periods solved relaxed, {c.get('solver_failures')} held of {c.get('steps')}, {c.get('walks_received')} walk "
               f"commands ({c.get('walks_split')} split into planner-sized walks, {c.get('walks_dropped')} dropped on a full queue), {c.get('stale_holds')} stale holds")
     return 0
 

@@ -22,6 +22,10 @@ class Settings(ServiceSettings):
         None, description="write the first failed balance QP of each failing streak to this folder as .npz "
         "(qp.load_problem reads it back: the problem, the QP model's qpos, the error), at most 20 per run"
     )
+    relax_failed_qp: bool = Field(
+        True, description="when the balance QP has no solution, solve its relaxed problem (the feet's drift correction "
+        "cut to what the joints can give) instead of holding the last stable pose; false: hold, as seed 2 prescribes"
+    )
     event_driven: bool = Field(
         True, description="step at once when new targets arrive (outside walking), not only on the period's tick, "
         "so a command answers its targets without waiting for the next tick"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -14,7 +15,7 @@ import numpy as np
 from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance, compose, split, within_limits
 from services.balance_control.gait import Gait, GaitSettings, preview_model
 from services.balance_control.preview import closed_loop
-from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, rotation_error
+from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, relax, rotation_error
 from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode, support_sides
 from services.balance_control.transitions import (
     Phase, Snapshot, SupportMachine, TickPlan, TransitionSettings, flat, mode_from_contacts,
@@ -124,6 +125,15 @@ class BalanceSettings:
     a 15-51-step walk took 2-5 ms on top of the period's 2.5-3 ms, which held up the command that
     answered any targets arriving meanwhile (balance-control's capture -> command p99). A walk
     queued after the robot has already stood walk_settle_s starts 3 periods later than before.
+    relax_failed_qp: when the QP has no solution, solve its relaxed problem (qp.relax: the feet's
+    drift correction, and the swing foot's planned twist, cut to the share alpha the joints can
+    give; a hard row v = 0 breaks made soft) before holding the last stable pose. Holding leaves the
+    QP model where it was, so the same problem failed again every period: the walk clip replayed at
+    10/3 speed with 0-30 ms delivery jitter (scripts/bench_qp_failures.py --clips walk --seeds 0-39)
+    failed in double support in 21 of 40 runs and held 9-122 periods in each (seed 6: a quick lift
+    and lower had set the foot down 0.013 rad off flat with its ankle roll at the limit); relaxed,
+    the same runs solved 1-3 periods relaxed (alpha 0.43-0.99) and held none. No fall either way;
+    punch (seeds 0-19) had no failed period. False: hold at once, as seed 2 prescribes.
     """
 
     dt_s: float = 0.01
@@ -155,6 +165,7 @@ class BalanceSettings:
     torso_tilt_walk_max_rad: float = 0.35
     walk_stop_at_targets: bool = True
     walk_plan_in_stages: bool = True
+    relax_failed_qp: bool = True
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
     gait: GaitSettings = field(default_factory=GaitSettings)
@@ -195,7 +206,10 @@ class MeasuredState(NamedTuple):
 class Diagnostics(NamedTuple):
     """phase/mode now; com_margin_m: QP model's CoM distance inside the (unshrunk) support polygon [m];
     measured_com_margin_m: the same for the measured state (nan without a base pose); qp_status;
-    solve_time_s; held: the QP failed and the last stable pose was held; error: its message."""
+    solve_time_s; held: the QP failed and the last stable pose was held; error: the failed QP's
+    message (also when its relaxed problem was solved); correction: 1 when the QP was solved as
+    posed, alpha < 1 when only its relaxed problem was (qp.relax: the share of the feet's drift
+    correction made), nan when held."""
 
     phase: str
     mode: str
@@ -206,6 +220,7 @@ class Diagnostics(NamedTuple):
     held: bool
     error: str | None
     com_world: np.ndarray
+    correction: float = 1.0
 
 
 class ControlOutput(NamedTuple):
@@ -430,14 +445,22 @@ class BalanceController:
         eqs, ineqs = self._constraints(plan)
         problem = qp.build(rates, eqs, ineqs, tasks, joint_weights=self._weights(plan))
         self.last_problem = problem
-        held, error, status, elapsed = False, None, "", 0.0
+        held, error, status, elapsed, correction = False, None, "", 0.0, 1.0
         v = np.zeros(qp.nv)
+        started = time.perf_counter()
         try:
             sol = qp.solve(problem)
             v, status, elapsed = sol.v, sol.status, sol.solve_time_s
-            qp.integrate(v)
         except SolverError as exc:
-            self.last_error, held, error, status = exc, True, str(exc), "failed"
+            self.last_error, error = exc, str(exc)
+            sol = self._solve_relaxed(problem) if self.settings.relax_failed_qp else None
+            if sol is None:
+                held, status, correction = True, "failed", math.nan
+            else:
+                v, elapsed, correction = sol.v, time.perf_counter() - started, float(sol.slack[0])
+                status = f"relaxed: {correction:.2f} of the feet's correction ({sol.status})"
+        if not held:
+            qp.integrate(v)
         if self.gait is not None and self.gait.done(self._k):
             self.gait = None
             self.machine.phase = Phase.DOUBLE
@@ -448,7 +471,7 @@ class BalanceController:
         com = qp.com()
         margin, measured_margin = self.margins() if margins else (math.nan, math.nan)
         diag = Diagnostics(plan.phase.value, self.machine.mode.value if self.gait is None else Mode.WALKING.value,
-                           margin, measured_margin, status, elapsed, held, error, com)
+                           margin, measured_margin, status, elapsed, held, error, com, correction)
         q = qp.joints[self._act]
         cmd = q + self._droop(plan.fixed) if self.settings.droop_compensation else q
         cmd = np.clip(cmd, self._ctrl_lo, self._ctrl_hi)
@@ -463,6 +486,14 @@ class BalanceController:
         d = self.qp.data
         return (self.feet.polygon(d, sides).distance_inside(self.qp.com()),
                 self._measured_margin(self._last_measured, sides))
+
+    def _solve_relaxed(self, problem: Problem):
+        """The relaxed problem of one that has no solution (qp.relax), or None when it fails too."""
+        s = self.settings
+        try:
+            return self.qp.solve(relax(problem, soft=(s.polygon_slack_linear, s.polygon_slack_quadratic)), hard_first=False)
+        except SolverError:
+            return None
 
     def _polygon(self, sides: tuple[str, ...]):
         """Support polygon of ``sides`` in the QP model's pre-solve state, built once per period

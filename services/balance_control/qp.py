@@ -28,6 +28,16 @@ Formulation, solved once per control period dt (10 ms by default):
 
 The default back end (solver.py) eliminates the equalities and solves the rest with a persistent,
 warm-started OSQP; a failure raises SolverError with the Problem attached.
+
+When a problem has no solution, :func:`relax` gives the one the controller solves instead (see
+BalanceSettings.relax_failed_qp): the equalities' right-hand sides are scaled by one more variable
+alpha in [0, 1] (A v = alpha b, alpha as near 1 as the bounds allow) and the hard rows that v = 0
+breaks become soft. The equalities hold in direction, only their drift correction (and the swing
+foot's planned twist) is cut to the fraction the joints can give, so a support foot is never let
+slide; v = 0, alpha = 0 satisfies it wherever the joints are inside their limits, so it is solvable
+where holding the pose is. Why: a held pose leaves the QP model where it was, so the same problem
+came back every period and stayed infeasible (a foot set down 0.013 rad off flat with its ankle roll
+at the limit: 110 periods held, 1.1 s, until the mode changed; relaxed: alpha 0.5, 2 periods).
 """
 
 from __future__ import annotations
@@ -88,6 +98,44 @@ def load_problem(path) -> tuple[Problem, dict[str, np.ndarray]]:
         soft = SoftRows(data["soft_G"], data["soft_h"], float(data["soft_linear"]), float(data["soft_quadratic"]))
     problem = Problem(*(data.get(k) for k in ("P", "q", "G", "h", "A", "b", "lb", "ub")), soft=soft)
     return problem, {k[len("extra_"):]: v for k, v in data.items() if k.startswith("extra_")}
+
+
+RELAX_WEIGHT = 1e4
+"""Cost weight of 1/2 (1 - alpha)^2 in a relaxed problem (joint tracking has weight 1: alpha gives
+way to the bounds, hardly to the tracking)."""
+
+
+def relax(problem: Problem, weight: float = RELAX_WEIGHT, soft: tuple[float, float] | None = None) -> Problem:
+    """The problem over x = (v, alpha) with A v = alpha b, 0 <= alpha <= 1, 1/2 weight (1 - alpha)^2
+    added to the cost, and the hard rows v = 0 breaks (h < 0: e.g. a free foot's clearance below the
+    floor) made soft with the problem's slack penalty (or ``soft`` when it has no soft rows).
+    Solution.slack of its solve holds (alpha, the soft rows' slacks...)."""
+    n = len(problem.q)
+    P = np.zeros((n + 1, n + 1))
+    P[:n, :n] = problem.P
+    P[n, n] = weight
+    q = np.append(problem.q, -weight)
+    A = None if problem.A is None else np.hstack([problem.A, -problem.b[:, None]])
+    b = None if problem.b is None else np.zeros(len(problem.b))
+    unit = np.zeros((2, n + 1))
+    unit[0, n], unit[1, n] = 1.0, -1.0  # alpha <= 1, -alpha <= 0 (rows: the OSQP back end keeps only the joints' box bounds)
+    G, h = [unit], [np.array([1.0, 0.0])]
+    soft_G, soft_h = [], []
+    if problem.G is not None:
+        ok = problem.h >= 0.0
+        G.append(np.hstack([problem.G[ok], np.zeros((int(ok.sum()), 1))]))
+        h.append(problem.h[ok])
+        soft_G.append(np.hstack([problem.G[~ok], np.zeros((int((~ok).sum()), 1))]))
+        soft_h.append(problem.h[~ok])
+    penalty = (problem.soft.linear, problem.soft.quadratic) if problem.soft is not None else soft
+    if problem.soft is not None:
+        soft_G.insert(0, np.hstack([problem.soft.G, np.zeros((len(problem.soft.h), 1))]))
+        soft_h.insert(0, problem.soft.h)
+    rows = np.concatenate(soft_h) if soft_h else np.zeros(0)
+    if len(rows) and penalty is None:
+        raise ModelError("relax: the problem has hard rows v = 0 breaks and no slack penalty to soften them with")
+    sr = SoftRows(np.vstack(soft_G), rows, *penalty) if len(rows) else None
+    return Problem(P, q, np.vstack(G), np.concatenate(h), A, b, np.append(problem.lb, 0.0), np.append(problem.ub, 1.0), sr)
 
 
 class Solution(NamedTuple):
@@ -295,8 +343,11 @@ class WholeBodyQp:
         lb, ub = self.bounds()
         return Problem(P, q, G, h, A, b, lb, ub, soft)
 
-    def solve(self, problem: Problem, solver: str | None = None, warm: bool | None = None) -> Solution:
+    def solve(self, problem: Problem, solver: str | None = None, warm: bool | None = None,
+              hard_first: bool = True) -> Solution:
         """Solve (OSQP on the equality-reduced problem by default), warm-started from the last solution.
+        hard_first: the OSQP back end tries the soft rows as hard rows first (False: a problem known
+        to need its slacks, such as a relaxed one, is solved with them at once).
 
         Raises:
             SolverError: no solution or a non-finite one; carries the Problem.
@@ -305,7 +356,7 @@ class WholeBodyQp:
         warm = self.settings.warm_start if warm is None else warm
         init = self._last if (warm and self._last is not None) else None
         if solver == "osqp":
-            x, status, elapsed = timed(self._osqp.solve, problem, init)
+            x, status, elapsed = timed(self._osqp.solve, problem, init, hard_first)
         else:
             x, status, elapsed = timed(solve_qpsolvers, problem, solver, init, self.settings.eps)
         self._last = x.copy()

@@ -15,7 +15,10 @@ Holding. Targets older than ``stale_s`` by receive time (not by their stamps: ho
 differ) are stale: the controller's targets become its current stable pose Θ_S, so the robot
 stops where it is and keeps balancing; fresh targets resume imitation. A SolverError is held by
 the controller itself (the last stable pose, velocities zero); the service counts it, reports it
-as last_error (status degraded until a solve succeeds again) and keeps publishing.
+as last_error (status degraded until a solve succeeds again) and keeps publishing. Before holding,
+the controller solves the failed problem's relaxed form (qp.relax: the feet's drift correction cut
+to what the joints can give; BalanceSettings.relax_failed_qp): such periods are counted apart
+(solver_relaxed), reported the same way, and the robot keeps moving out of the state that failed.
 
 Origin stamps. A command's origin_stamp_s is that of the newest targets the controller has taken
 in (the frame it answers), so capture -> command latency is the command's stamp minus that origin;
@@ -63,7 +66,8 @@ class BalanceControl:
     def __init__(self, node: Node, settings: Settings) -> None:
         self.node, self.settings = node, settings
         self.period_s = 1.0 / settings.rate_hz
-        self.controller = None if settings.bypass else BalanceController(BalanceSettings(dt_s=self.period_s))
+        self.controller = None if settings.bypass else BalanceController(
+            BalanceSettings(dt_s=self.period_s, relax_failed_qp=settings.relax_failed_qp))
         self.command = node.publisher("nao/command")
         self._lock = threading.Lock()
         self._wake = threading.Event()
@@ -77,8 +81,9 @@ class BalanceControl:
         self._origin: float | None = None
         self._holding = False
         self.steps = 0
-        self.solver_failures = 0
-        self._failing = 0  # failed periods in a row
+        self.solver_failures = 0  # periods held: the QP and its relaxed problem failed
+        self.solver_relaxed = 0  # periods the QP failed and its relaxed problem (qp.relax) was solved
+        self._failing = 0  # periods in a row the QP as posed failed
         self.stale_holds = 0
         self.walks_received = 0
         self.walks_ignored = 0
@@ -228,16 +233,22 @@ class BalanceControl:
             return
         self._step_ms.append(1e3 * (time.perf_counter() - started))
         diag = out.diagnostics
-        if diag.held:
-            self.solver_failures += 1
+        if diag.error is not None:  # the QP as posed had no solution: held, or its relaxed problem solved
             self._failing += 1
+            if diag.held:
+                self.solver_failures += 1
+            else:
+                self.solver_relaxed += 1
+                self._solve_ms.append(1e3 * diag.solve_time_s)
             if self._failing == 1:  # once per streak: a failing QP fails every period
-                self.node.error(f"SolverError, holding the last stable pose: {diag.error}")
-                self._dump_failed_qp(controller, diag.error or "")
+                what = "holding the last stable pose" if diag.held else \
+                    f"solved its relaxed problem ({diag.correction:.2f} of the feet's correction)"
+                self.node.error(f"SolverError, {what}: {diag.error}")
+                self._dump_failed_qp(controller, diag.error)
         else:
             self._solve_ms.append(1e3 * diag.solve_time_s)
             if self._failing:
-                log.warning("balance QP solved again after %d failed periods", self._failing)
+                log.warning("balance QP solved as posed again after %d failed periods", self._failing)
                 self._failing = 0
             if self.node.status == "degraded":
                 self.node.status = "ok"  # recovered; last_error keeps the failure
@@ -278,6 +289,7 @@ class BalanceControl:
             "holding": self._holding,
             "stale_holds": self.stale_holds,
             "solver_failures": self.solver_failures,
+            "solver_relaxed": self.solver_relaxed,
             "solver_failing_now": self._failing,
             "walks_received": self.walks_received,
             "walks_ignored": self.walks_ignored,

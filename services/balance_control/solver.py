@@ -132,14 +132,14 @@ class OsqpBackend:
         self._solvers: dict[tuple[int, int], osqp.OSQP] = {}
         self.last_iterations = 0
 
-    def solve(self, problem, init: np.ndarray | None) -> tuple[np.ndarray, str]:
+    def solve(self, problem, init: np.ndarray | None, hard_first: bool = True) -> tuple[np.ndarray, str]:
         """x = (v, slacks) of the problem; init: a previous x (ignored if its size differs).
 
         Soft rows are first tried as hard rows (slacks 0); only if OSQP finds no solution that way
         is the problem solved with the slacks (augment). Why not always with the slacks: the slack
         columns raised OSQP's iterations on the benchmark sequence (p50 15 -> 20, p99 60 -> 148)
         although they are zero in every period there; with an exact penalty both give the same
-        solution whenever the hard rows can hold.
+        solution whenever the hard rows can hold. hard_first=False skips the first try.
 
         Raises:
             SolverError: inconsistent equalities, or OSQP found no (finite) solution; carries the problem.
@@ -151,14 +151,15 @@ class OsqpBackend:
             init = None
         if soft is None:
             return self._solve(problem, problem, self.bounded, init)
-        hard = type(problem)(problem.P, problem.q, soft.G if problem.G is None else np.vstack([problem.G, soft.G]),
-                             soft.h if problem.h is None else np.concatenate([problem.h, soft.h]),
-                             problem.A, problem.b, problem.lb, problem.ub)
-        try:
-            x, status = self._solve(hard, problem, self.bounded, None if init is None else init[:n])
-            return np.concatenate([x, np.zeros(len(soft.h))]), status
-        except SolverError:
-            pass
+        if hard_first:
+            hard = type(problem)(problem.P, problem.q, soft.G if problem.G is None else np.vstack([problem.G, soft.G]),
+                                 soft.h if problem.h is None else np.concatenate([problem.h, soft.h]),
+                                 problem.A, problem.b, problem.lb, problem.ub)
+            try:
+                x, status = self._solve(hard, problem, self.bounded, None if init is None else init[:n])
+                return np.concatenate([x, np.zeros(len(soft.h))]), status
+            except SolverError:
+                pass
         full = augment(problem)
         rows = None if self.bounded is None else np.concatenate([self.bounded, np.arange(n, len(full.q))])
         x, status = self._solve(full, problem, rows, init)

@@ -7,7 +7,7 @@ import pytest
 
 from services.balance_control.controller import BalanceController, BalanceSettings
 from services.balance_control.footsteps import WalkCommand
-from services.balance_control.qp import Problem, QpSettings, WholeBodyQp
+from services.balance_control.qp import Problem, QpSettings, WholeBodyQp, relax, rotation_error
 from services.balance_control.solver import SOLVERS
 from services.balance_control.support import polygon_from_points
 from services.balance_control.transitions import TransitionSettings
@@ -107,8 +107,9 @@ def test_an_infeasible_problem_raises_solver_error_carrying_the_problem(solver: 
 def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() -> None:
     """A fixed foot's reference 5 cm above where the foot is asks it to move at 2.5 m/s within one
     period, beyond the leg joints' speed bounds: the feet rows and the bounds cannot both hold, every
-    period is infeasible and held; with the reference back in place the QP solves again."""
-    ctrl = BalanceController()
+    period is infeasible and held (relax_failed_qp off: the seed's rule); with the reference back in
+    place the QP solves again."""
+    ctrl = BalanceController(BalanceSettings(relax_failed_qp=False))
     ctrl.step({}, "double")
     act = [NAO_JOINTS.index(n) for n in ACTUATED_JOINTS]
     prev = ctrl.stable_pose[act]
@@ -125,6 +126,64 @@ def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() 
     out = ctrl.step({"LShoulderPitch": 0.5}, "double")
     assert not out.diagnostics.held
     assert not np.array_equal(out.stable, prev)
+
+
+def _foot_off_flat(settings: BalanceSettings = BalanceSettings()) -> BalanceController:
+    """A controller standing in double support whose QP model's left ankle roll has been turned
+    0.4 rad (the left sole off flat, 18 mm from its pinned pose, as a quick touch-down can leave it):
+    closing that at foot_gain in one period asks ~20 rad/s of the ankle, beyond every bound."""
+    ctrl = BalanceController(settings)
+    ctrl.step({}, "double")
+    qp = ctrl.qp
+    qp.data.qpos[qp.qadr[NAO_JOINTS.index("LAnkleRoll")]] = 0.4
+    qp.forward()
+    return ctrl
+
+
+def test_a_relaxed_problem_makes_the_largest_share_of_the_feet_correction_the_bounds_allow() -> None:
+    """qp.relax: A v = alpha b with alpha in [0, 1] as near 1 as the bounds let it be; the joints'
+    bounds and the equality directions hold exactly. alpha is (nearly) the largest share: the
+    problem with its right-hand side cut to 0.8 alpha solves, cut to 1.25 alpha it still fails."""
+    ctrl = _foot_off_flat(BalanceSettings(relax_failed_qp=False))
+    assert ctrl.step({}, "double").diagnostics.held
+    problem, qp = ctrl.last_problem, ctrl.qp
+    with pytest.raises(SolverError):
+        qp.solve(problem)
+    sol = qp.solve(relax(problem), hard_first=False)
+    alpha = float(sol.slack[0])
+    assert 0.05 < alpha < 0.95, alpha
+    np.testing.assert_allclose(problem.A @ sol.v, alpha * problem.b, atol=2e-4)
+    dof = qp.dof
+    assert np.all(sol.v[dof] >= problem.lb[dof] - 1e-4) and np.all(sol.v[dof] <= problem.ub[dof] + 1e-4)
+    qp.solve(problem._replace(b=0.8 * alpha * problem.b))
+    with pytest.raises(SolverError):
+        qp.solve(problem._replace(b=1.25 * alpha * problem.b))
+
+
+def test_a_foot_the_joints_cannot_flatten_in_one_period_is_brought_back_by_the_relaxed_qp_not_held() -> None:
+    """relax_failed_qp (default): where the hold rule leaves the same infeasible problem every period
+    (the model does not move), the relaxed problem turns the foot back flat onto its pinned pose
+    within 20 periods (10 at a fraction alpha < 1 of the correction, then as posed again), the
+    other foot within 1 mm of where it was; held never."""
+    held = _foot_off_flat(BalanceSettings(relax_failed_qp=False))
+    assert all(held.step({}, "double").diagnostics.held for _ in range(30)), "the hold rule never gets out"
+    ctrl = _foot_off_flat()
+    d = ctrl.qp.data
+    right = ctrl.feet.pose(d, "right").position.copy()
+    alphas, drift = [], 0.0
+    for _ in range(30):
+        diag = ctrl.step({}, "double").diagnostics
+        assert not diag.held
+        alphas.append(diag.correction)
+        drift = max(drift, float(np.linalg.norm(ctrl.feet.pose(d, "right").position - right)))
+    relaxed = [a for a in alphas if a < 1.0]
+    assert 3 <= len(relaxed) <= 20 and alphas[:len(relaxed)] == relaxed, alphas
+    assert all(0 < a < 1 for a in relaxed) and alphas[-1] == 1.0
+    assert "infeasible" in (ctrl.last_error and str(ctrl.last_error))
+    left, ref = ctrl.feet.pose(d, "left"), ctrl.refs["left"]
+    assert np.linalg.norm(rotation_error(left.rotation, ref.rotation)) < 1e-3
+    assert np.linalg.norm(left.position - ref.position) < 1e-4
+    assert drift < 1e-3, f"the other foot moved {drift * 1e3:.2f} mm"
 
 
 def _hardened(problem: Problem) -> Problem:

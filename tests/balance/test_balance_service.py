@@ -270,6 +270,43 @@ def test_a_solver_failure_holds_the_last_stable_pose_counts_it_and_recovers():
     assert not np.allclose(node.pub.sent[-1]["positions"], held[0], atol=1e-6), "imitation resumes after recovery"
 
 
+def test_a_qp_solved_only_in_its_relaxed_form_is_counted_apart_reported_once_and_the_robot_moves_on():
+    """The QP as posed fails (scripted) but its relaxed problem (qp.relax) solves: the pose moves on,
+    the periods count as solver_relaxed (not held), the streak is reported once and degrades the
+    status until the QP solves as posed again; with relax_failed_qp off the same periods are held."""
+    for relax_on in (True, False):
+        node = _FakeNode()
+        service = BalanceControl(node, Settings(state_wait_s=0, relax_failed_qp=relax_on))
+        service.on_state(_state())
+        service.on_targets(JointTargets.build(frame_index=0, names=NAO_JOINTS,
+                                              positions=tuple({**STAND, "LShoulderPitch": 0.0}[n] for n in NAO_JOINTS)))
+        service.tick()
+        qp = service.controller.qp
+        real_solve = qp.solve
+
+        def posed_fails(problem, *args, hard_first=True, **kwargs):
+            if hard_first:  # the controller solves a relaxed problem with hard_first=False
+                raise SolverError("OSQP: primal infeasible (scripted)", problem)
+            return real_solve(problem, *args, hard_first=hard_first, **kwargs)
+
+        qp.solve = posed_fails
+        before = np.array(node.pub.sent[-1]["positions"])
+        for _ in range(4):
+            service.tick()
+        moved = np.abs(np.array(node.pub.sent[-1]["positions"]) - before).max()
+        service._publish_detail()
+        assert node.status == "degraded" and len(node.errors) == 1 and "primal infeasible" in node.errors[0]
+        if relax_on:
+            assert (service.solver_relaxed, service.solver_failures) == (4, 0)
+            assert moved > 1e-3 and "relaxed problem" in node.errors[0]
+            assert node.detail["solver_relaxed"] == 4 and node.detail["qp_status"].startswith("relaxed")
+        else:
+            assert (service.solver_relaxed, service.solver_failures) == (0, 4) and moved < 1e-9
+        qp.solve = real_solve
+        service.tick()
+        assert node.status == "ok" and service._failing == 0
+
+
 @pytest.mark.parametrize("field", ["rate_hz", "stale_s"])
 def test_settings_reject_nonsense(field):
     with pytest.raises(ValueError):
