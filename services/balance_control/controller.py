@@ -12,7 +12,9 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from services.balance_control.footsteps import Footstep, Stance, WalkCommand, clamp_stance, compose, split, within_limits
+from services.balance_control.footsteps import (
+    Footstep, Stance, WalkCommand, clamp_stance, compose, inverse, relative, split, within_limits,
+)
 from services.balance_control.gait import Gait, GaitSettings, preview_model
 from services.balance_control.preview import closed_loop
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, relax, rotation_error
@@ -134,6 +136,17 @@ class BalanceSettings:
     and lower had set the foot down 0.013 rad off flat with its ankle roll at the limit); relaxed,
     the same runs solved 1-3 periods relaxed (alpha 0.43-0.99) and held none. No fall either way;
     punch (seeds 0-19) had no failed period. False: hold at once, as seed 2 prescribes.
+    walk_chain_correction: when a walk ends and another waits (the person's next loops), what the
+    robot fell short of the walk just ended is added to the next (_correct_chain: the feet's planar
+    displacement in the QP model, which walks its plan exactly, against the measured robot's; a
+    correction that does not fit the next walk's limits goes before it as a walk of its own). The
+    physical steps land 1-4 mm short of the plan (servo compliance; measured over a 1 m walk: each
+    foot moved 946-949 of the model's 1000 mm in the air and slid 9-12 mm on the ground), so an
+    open-loop chain gathered every walk's shortfall: deepmimic:walk:cycles=4 (five commands adding up to 4.88 m ahead, 0.05 m
+    right, 0.20 rad) ended 4.74 m ahead, 0.31 m right, turned 0.11 rad; corrected 4.86 m ahead,
+    0.12 m right, turned 0.16 rad (five corrections of 2-26 mm and up to 0.017 rad, two as walks of
+    their own). A single walk, or the chain's last, keeps its own ~5 % shortfall. walk_correction_max:
+    a shortfall beyond ±(dx, dy [m], dtheta [rad]) is not one (a slip, a push) and is left alone.
     """
 
     dt_s: float = 0.01
@@ -166,6 +179,8 @@ class BalanceSettings:
     walk_stop_at_targets: bool = True
     walk_plan_in_stages: bool = True
     relax_failed_qp: bool = True
+    walk_chain_correction: bool = True
+    walk_correction_max: tuple[float, float, float] = (0.15, 0.1, 0.3)
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
     gait: GaitSettings = field(default_factory=GaitSettings)
@@ -191,6 +206,9 @@ class BalanceSettings:
         if not (self.torso_tilt_weight >= 0 and self.torso_tilt_rate > 0
                 and 0 <= self.torso_tilt_max_rad <= math.pi / 2 and 0 <= self.torso_tilt_walk_max_rad <= math.pi / 2):
             raise ModelError("BalanceSettings: need torso_tilt_weight >= 0, torso_tilt_rate > 0 and the tilt limits in [0, pi/2]")
+        if len(self.walk_correction_max) != 3 or not all(v >= 0 for v in self.walk_correction_max):
+            raise ModelError(f"BalanceSettings: walk_correction_max must be three limits >= 0 (dx, dy [m], dtheta [rad]), "
+                             f"got {self.walk_correction_max!r}")
         if not (self.polygon_slack_linear > 0 and self.polygon_slack_quadratic > 0):
             raise ModelError("BalanceSettings: polygon_slack_linear and polygon_slack_quadratic must be > 0")
 
@@ -267,6 +285,9 @@ class BalanceController:
         self._walks: deque[WalkCommand] = deque()  # waiting to be walked, the next first (queue_walk)
         self.walks_dropped = 0  # commands dropped on a full queue (BalanceSettings.walk_queue_max)
         self._chain_height: float | None = None  # CoM height of the walks back to back (_walk_com)
+        self._walk_from: tuple[WalkCommand, WalkCommand | None] | None = None  # stance (model, measured) a walk began at
+        self.walks_corrected = 0  # walks lengthened by the one before's shortfall (walk_chain_correction)
+        self.last_shortfall: WalkCommand | None = None
         self._planning: tuple[WalkCommand, Iterator[Gait | None]] | None = None  # a staged plan of `pending`
         self._planned: Gait | None = None
         self._told_walking = False  # the mode messages said walking since the last stop (walk_stop)
@@ -305,7 +326,7 @@ class BalanceController:
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
         self.gait, self.initialized = None, True
         self._walks.clear()
-        self._chain_height = None
+        self._chain_height = self._walk_from = None
         self._planning = self._planned = None
         self._told_walking = False
         self._leg_blend = 1.0
@@ -425,7 +446,7 @@ class BalanceController:
         if self.gait is None and self._walks:
             planned = self._plan_walk(self._walks[0]) if self.machine.phase == Phase.DOUBLE else None
             if planned is not None and self._double_s >= self.settings.walk_settle_s - 1e-9:
-                self._start_walk(planned)
+                self._start_walk(planned, measured)
                 self._walks.popleft()
             else:
                 requested = Mode.DOUBLE
@@ -466,6 +487,8 @@ class BalanceController:
             self.machine.phase = Phase.DOUBLE
             if not self._walks:
                 self._chain_height = None  # the next walk starts a chain of its own
+            else:
+                self._correct_chain(measured)
         self._double_s = self._double_s + self.settings.dt_s if plan.phase == Phase.DOUBLE else 0.0
         self._last_sides, self._last_measured = plan.polygon or plan.fixed, measured
         com = qp.com()
@@ -576,14 +599,54 @@ class BalanceController:
             com[2] = self._chain_height
         return com
 
-    def _start_walk(self, gait: Gait) -> None:
+    def _start_walk(self, gait: Gait, measured: MeasuredState | None = None) -> None:
         self._planning = self._planned = None
         if gait.steps:
+            self._walk_from = (self._stance(self.qp.data), self._measured_stance(measured))
             gait.rebase(self._walk_com())  # planned from the CoM of the period its planning began in
             self.gait, self._k = gait, 0
             self.machine.phase = Phase.WALK
             if self._chain_height is None:
                 self._chain_height = gait.com_height
+
+    def _stance(self, d) -> WalkCommand:
+        """The planar pose of the feet in ``d``: their sole sites' midpoint (x, y) and mean heading."""
+        left, right = self.feet.pose(d, "left"), self.feet.pose(d, "right")
+        mid = 0.5 * (left.position + right.position)
+        yaw = math.atan2(math.sin(left.yaw) + math.sin(right.yaw), math.cos(left.yaw) + math.cos(right.yaw))
+        return WalkCommand(float(mid[0]), float(mid[1]), yaw)
+
+    def _measured_stance(self, measured: MeasuredState | None) -> WalkCommand | None:
+        """_stance of the measured robot (forward kinematics of its joints and torso pose), None without a torso pose."""
+        if measured is None or measured.base_pos is None or measured.base_quat is None:
+            return None
+        d = self._fk
+        d.qpos[:3] = measured.base_pos
+        d.qpos[3:7] = np.asarray(measured.base_quat, dtype=float) / np.linalg.norm(measured.base_quat)
+        d.qpos[self.qp.qadr] = joint_vector(measured.q)
+        mujoco.mj_kinematics(self.model, d)
+        return self._stance(d)
+
+    def _correct_chain(self, measured: MeasuredState | None) -> None:
+        """walk_chain_correction: a walk just ended and another waits; what the robot fell short of the
+        walk just ended (its feet's planar displacement in the QP model, which walks the plan exactly,
+        against the measured robot's) is added to the walk waiting, so a chain of walks ends where
+        its commands add up to instead of gathering every walk's shortfall."""
+        s = self.settings
+        now = self._measured_stance(measured)
+        if not s.walk_chain_correction or self._walk_from is None or self._walk_from[1] is None or now is None:
+            return
+        model_from, measured_from = self._walk_from
+        planned = relative(model_from, self._stance(self.qp.data))
+        short = compose(inverse(relative(measured_from, now)), planned)
+        self.last_shortfall = short
+        if not within_limits(short, s.walk_correction_max):
+            return  # not a shortfall: a slip, a push, a fall; left to the person's next commands
+        if within_limits(joined := compose(short, self._walks[0]), s.gait.footsteps.max_command):
+            self._walks[0] = joined
+        else:  # a walk of its own before the next (one past walk_queue_max at most: one per walk's end)
+            self._walks.appendleft(short)
+        self.walks_corrected += 1
 
     def _fix_feet(self, plan: TickPlan) -> None:
         """Keep references for fixed feet; a foot that just became fixed is pinned flat on the ground."""

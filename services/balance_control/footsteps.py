@@ -28,6 +28,17 @@ def compose(first: WalkCommand, then: WalkCommand) -> WalkCommand:
                        first.dtheta_rad + then.dtheta_rad)
 
 
+def inverse(walk: WalkCommand) -> WalkCommand:
+    """The walk that undoes ``walk`` (its planar pose's inverse): compose(walk, inverse(walk)) is no walk."""
+    c, s = math.cos(walk.dtheta_rad), math.sin(walk.dtheta_rad)
+    return WalkCommand(-(c * walk.dx_m + s * walk.dy_m), -(-s * walk.dx_m + c * walk.dy_m), -walk.dtheta_rad)
+
+
+def relative(start: WalkCommand, end: WalkCommand) -> WalkCommand:
+    """The walk from planar pose ``start`` to ``end`` (both world x, y [m], yaw [rad]), in ``start``'s frame."""
+    return compose(inverse(start), end)
+
+
 def within_limits(command: WalkCommand, limits: tuple[float, float, float]) -> bool:
     """Every component of ``command`` within ±``limits`` (FootstepSettings.max_command)."""
     return all(abs(v) <= lim for v, lim in zip(command, limits))

@@ -296,6 +296,7 @@ class BalanceControl:
             "walks_split": self.walks_split,
             "walks_queued": len(self.controller.queued_walks) if self.controller is not None else 0,
             "walks_dropped": self.controller.walks_dropped if self.controller is not None else 0,
+            "walks_corrected": self.controller.walks_corrected if self.controller is not None else 0,
             "qp_dumps": len(self.qp_dumps),
             "last_qp_dump": self.qp_dumps[-1] if self.qp_dumps else None,
             "resets": self.resets,

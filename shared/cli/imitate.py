@@ -39,7 +39,7 @@ RECORDED = ("capture/skeleton", "capture/contacts", "capture/status", "nao/targe
             "nao/state", "nao/similarity")
 
 
-_COUNTERS = ("steps", "stale_holds", "solver_failures", "solver_relaxed", "walks_received", "walks_ignored", "walks_split", "walks_dropped")
+_COUNTERS = ("steps", "stale_holds", "solver_failures", "solver_relaxed", "walks_received", "walks_ignored", "walks_split", "walks_dropped", "walks_corrected")
 """balance-control health counters reported per clip (the service's are cumulative)."""
 
 

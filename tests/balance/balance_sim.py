@@ -44,12 +44,15 @@ def run(
     bypass: bool = False,
     settings: BalanceSettings | None = None,
     until: Callable[[Period], bool] | None = None,
+    walks_at: Mapping[float, WalkCommand] | None = None,
 ) -> tuple[list[Period], Simulator, BalanceController]:
     """Run the loop for `seconds` of simulated time (stops early at a fall or when until() holds).
 
     bypass sends the targets to the simulator directly (the baseline without balance control).
-    walk is sent in the first period.
+    walk is sent in the first period; walks_at: more walks, each sent in the first period at or
+    after its time [s] (a walk sent while one is under way waits as a walk of its own).
     """
+    later = sorted((walks_at or {}).items())
     sim = Simulator("nao")
     ctrl = BalanceController(settings or BalanceSettings())
     sites = {s: sim.model.site(f"{s[0]}_foot").id for s in SIDES}
@@ -64,7 +67,10 @@ def run(
             out = None
         else:
             measured = MeasuredState(dict(zip(snap.names, snap.positions)), snap.base_position, snap.base_quaternion)
-            out = ctrl.step(goal, mode(t), walk if k == 0 else None, measured)
+            sent = walk if k == 0 else None
+            if later and t + 1e-9 >= later[0][0]:
+                sent = later.pop(0)[1]
+            out = ctrl.step(goal, mode(t), sent, measured)
             sim.command(out.names, out.positions, out.velocities)
         sim.step(PERIOD_S)
         d = sim.data

@@ -456,6 +456,20 @@ def test_split_cuts_a_walk_into_the_fewest_equal_pieces_within_limits_that_compo
         split(WalkCommand(0.0, 0.0, 7.0), limits, most=5)
 
 
+def test_inverse_and_relative_undo_and_recover_planar_poses() -> None:
+    from services.balance_control.footsteps import compose, inverse, relative
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        a, b = (WalkCommand(*rng.uniform(-1, 1, 3) * np.array([2.0, 2.0, math.pi])) for _ in range(2))
+        np.testing.assert_allclose(compose(a, inverse(a)), (0.0, 0.0, 0.0), atol=1e-12)
+        np.testing.assert_allclose(compose(inverse(a), a), (0.0, 0.0, 0.0), atol=1e-12)
+        np.testing.assert_allclose(relative(a, compose(a, b)), b, atol=1e-12)
+    # a pose 1 m ahead of one turned a quarter left lies 1 m along world y
+    np.testing.assert_allclose(relative(WalkCommand(0.0, 0.0, math.pi / 2), WalkCommand(0.0, 1.0, math.pi / 2)),
+                               (1.0, 0.0, 0.0), atol=1e-12)
+
+
 def test_walks_back_to_back_keep_the_first_walks_com_height_and_a_new_chain_measures_it_again() -> None:
     """BalanceController._walk_com: each walk holds the CoM at the height it starts at and ends a
     little higher; a walk that follows another back to back keeps the chain's first height (re-measured

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from balance_sim import SIDES, Period, feet_frame, run, stand_with
+from services.balance_control.controller import BalanceSettings
 from services.balance_control.footsteps import WalkCommand
 from services.balance_control.transitions import TransitionSettings
 from services.simulation.support import signed_distance_inside
@@ -171,6 +172,29 @@ def test_walk_ends_within_tolerance_of_the_commanded_displacement_without_fallin
     err = float(np.linalg.norm(moved - goal))
     assert err <= 0.015 + 0.1 * float(np.linalg.norm(goal)), f"moved {moved.round(4)} for {goal}"
     assert abs(turned - cmd.dtheta_rad) <= 0.03 + 0.1 * abs(cmd.dtheta_rad), f"turned {turned:.3f} rad"
+
+
+def test_a_chain_of_walks_adds_the_last_walks_shortfall_to_the_next_and_ends_nearer_the_commands() -> None:
+    """BalanceSettings.walk_chain_correction: a 0.3 m walk, and another sent while it runs (a walk of
+    its own, as the person's next loop). Each physical walk falls ~5 % short of the QP model's
+    (servo compliance); the second is lengthened by what the first fell short of, so the two end
+    nearer their 0.6 m than the open-loop chain (measured: 18 against 27 mm)."""
+    errors = {}
+    for on in (True, False):
+        periods, _, ctrl = run(20.0, walk=WalkCommand(0.3, 0.0, 0.0), walks_at={1.0: WalkCommand(0.3, 0.0, 0.0)},
+                               settings=BalanceSettings(walk_chain_correction=on))
+        assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+        assert ctrl.gait is None and not ctrl.queued_walks and periods[-1].out.diagnostics.phase == "double"
+        assert ctrl.walks_corrected == (1 if on else 0)
+        if on:  # the first walk's shortfall, in its end frame: short ahead, little sideways or turned
+            dx, dy, dth = ctrl.last_shortfall
+            assert 0.005 < dx < 0.03 and abs(dy) < 0.01 and abs(dth) < 0.03, ctrl.last_shortfall
+        (p0, yaw0), (p1, _) = feet_frame(run(0.01)[0][0]), feet_frame(periods[-1])
+        c, s_ = math.cos(yaw0), math.sin(yaw0)
+        moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
+        errors[on] = float(np.linalg.norm(moved - np.array([0.6, 0.0])))
+    assert errors[True] <= errors[False] - 0.005, errors
+    assert errors[True] <= 0.025, errors
 
 
 def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a_short_one_is_undone() -> None:
