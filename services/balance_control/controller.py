@@ -136,17 +136,20 @@ class BalanceSettings:
     and lower had set the foot down 0.013 rad off flat with its ankle roll at the limit); relaxed,
     the same runs solved 1-3 periods relaxed (alpha 0.43-0.99) and held none. No fall either way;
     punch (seeds 0-19) had no failed period. False: hold at once, as seed 2 prescribes.
-    walk_chain_correction: when a walk ends and another waits (the person's next loops), what the
-    robot fell short of the walk just ended is added to the next (_correct_chain: the feet's planar
-    displacement in the QP model, which walks its plan exactly, against the measured robot's; a
-    correction that does not fit the next walk's limits goes before it as a walk of its own). The
+    walk_chain_correction / walk_end_correction: when a walk ends, what the robot fell short of it
+    (_correct_walk: the feet's planar displacement in the QP model, which walks its plan exactly,
+    against the measured robot's) is added to the walk waiting, or walked before it when the two do
+    not fit the planner's limits (chain); with none waiting it is walked on its own when beyond
+    walk_correction_min (end; not after a walk stopped early or after such a correction). The
     physical steps land 1-4 mm short of the plan (servo compliance; measured over a 1 m walk: each
-    foot moved 946-949 of the model's 1000 mm in the air and slid 9-12 mm on the ground), so an
-    open-loop chain gathered every walk's shortfall: deepmimic:walk:cycles=4 (five commands adding up to 4.88 m ahead, 0.05 m
-    right, 0.20 rad) ended 4.74 m ahead, 0.31 m right, turned 0.11 rad; corrected 4.86 m ahead,
-    0.12 m right, turned 0.16 rad (five corrections of 2-26 mm and up to 0.017 rad, two as walks of
-    their own). A single walk, or the chain's last, keeps its own ~5 % shortfall. walk_correction_max:
-    a shortfall beyond ±(dx, dy [m], dtheta [rad]) is not one (a slip, a push) and is left alone.
+    foot moved 946-949 of the model's 1000 mm in the air and slid 9-12 mm on the ground), so a walk
+    ended ~5 % short and a chain gathered every walk's shortfall. deepmimic:walk:cycles=4 (five
+    commands adding up to 4.88 m ahead, 0.05 m right, 0.20 rad; the in-process chain run 115 s past
+    the clip): open loop 4.74 m ahead, 0.31 m right, turned 0.11 rad; chain 4.86 m, 0.12 m, 0.16
+    rad (five corrections of 2-26 mm and up to 0.017 rad, two walked on their own); chain and end
+    4.89 m, 0.12 m, 0.19 rad. A 1 m walk: 0.945 m open loop, within 3.1 mm with the end correction
+    (a 2-step walk, ~3 s more). walk_correction_max: a shortfall beyond ±(dx, dy [m], dtheta [rad])
+    is not one (a slip, a push) and is left alone.
     """
 
     dt_s: float = 0.01
@@ -180,6 +183,8 @@ class BalanceSettings:
     walk_plan_in_stages: bool = True
     relax_failed_qp: bool = True
     walk_chain_correction: bool = True
+    walk_end_correction: bool = True
+    walk_correction_min: tuple[float, float, float] = (0.01, 0.01, 0.03)
     walk_correction_max: tuple[float, float, float] = (0.15, 0.1, 0.3)
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
@@ -206,9 +211,10 @@ class BalanceSettings:
         if not (self.torso_tilt_weight >= 0 and self.torso_tilt_rate > 0
                 and 0 <= self.torso_tilt_max_rad <= math.pi / 2 and 0 <= self.torso_tilt_walk_max_rad <= math.pi / 2):
             raise ModelError("BalanceSettings: need torso_tilt_weight >= 0, torso_tilt_rate > 0 and the tilt limits in [0, pi/2]")
-        if len(self.walk_correction_max) != 3 or not all(v >= 0 for v in self.walk_correction_max):
-            raise ModelError(f"BalanceSettings: walk_correction_max must be three limits >= 0 (dx, dy [m], dtheta [rad]), "
-                             f"got {self.walk_correction_max!r}")
+        for name in ("walk_correction_min", "walk_correction_max"):
+            limits = getattr(self, name)
+            if len(limits) != 3 or not all(v >= 0 for v in limits):
+                raise ModelError(f"BalanceSettings: {name} must be three limits >= 0 (dx, dy [m], dtheta [rad]), got {limits!r}")
         if not (self.polygon_slack_linear > 0 and self.polygon_slack_quadratic > 0):
             raise ModelError("BalanceSettings: polygon_slack_linear and polygon_slack_quadratic must be > 0")
 
@@ -286,7 +292,9 @@ class BalanceController:
         self.walks_dropped = 0  # commands dropped on a full queue (BalanceSettings.walk_queue_max)
         self._chain_height: float | None = None  # CoM height of the walks back to back (_walk_com)
         self._walk_from: tuple[WalkCommand, WalkCommand | None] | None = None  # stance (model, measured) a walk began at
-        self.walks_corrected = 0  # walks lengthened by the one before's shortfall (walk_chain_correction)
+        self.walks_corrected = 0  # shortfalls added to the next walk or walked on their own (_correct_walk)
+        self._end_correction: WalkCommand | None = None  # the last shortfall queued as a walk of its own
+        self._correcting = False  # the walk under way is such a correction
         self.last_shortfall: WalkCommand | None = None
         self._planning: tuple[WalkCommand, Iterator[Gait | None]] | None = None  # a staged plan of `pending`
         self._planned: Gait | None = None
@@ -326,7 +334,8 @@ class BalanceController:
         self.machine = SupportMachine(self.settings.transitions, self.settings.dt_s)
         self.gait, self.initialized = None, True
         self._walks.clear()
-        self._chain_height = self._walk_from = None
+        self._chain_height = self._walk_from = self._end_correction = None
+        self._correcting = False
         self._planning = self._planned = None
         self._told_walking = False
         self._leg_blend = 1.0
@@ -446,6 +455,7 @@ class BalanceController:
         if self.gait is None and self._walks:
             planned = self._plan_walk(self._walks[0]) if self.machine.phase == Phase.DOUBLE else None
             if planned is not None and self._double_s >= self.settings.walk_settle_s - 1e-9:
+                self._correcting = self._walks[0] is self._end_correction
                 self._start_walk(planned, measured)
                 self._walks.popleft()
             else:
@@ -483,12 +493,12 @@ class BalanceController:
         if not held:
             qp.integrate(v)
         if self.gait is not None and self.gait.done(self._k):
+            stopped = self.gait.stopped_at is not None
             self.gait = None
             self.machine.phase = Phase.DOUBLE
+            self._correct_walk(measured, stopped)
             if not self._walks:
                 self._chain_height = None  # the next walk starts a chain of its own
-            else:
-                self._correct_chain(measured)
         self._double_s = self._double_s + self.settings.dt_s if plan.phase == Phase.DOUBLE else 0.0
         self._last_sides, self._last_measured = plan.polygon or plan.fixed, measured
         com = qp.com()
@@ -627,14 +637,19 @@ class BalanceController:
         mujoco.mj_kinematics(self.model, d)
         return self._stance(d)
 
-    def _correct_chain(self, measured: MeasuredState | None) -> None:
-        """walk_chain_correction: a walk just ended and another waits; what the robot fell short of the
-        walk just ended (its feet's planar displacement in the QP model, which walks the plan exactly,
-        against the measured robot's) is added to the walk waiting, so a chain of walks ends where
-        its commands add up to instead of gathering every walk's shortfall."""
+    def _correct_walk(self, measured: MeasuredState | None, stopped: bool) -> None:
+        """A walk just ended: what the robot fell short of it (the feet's planar displacement in the QP
+        model, which walks the plan exactly, against the measured robot's) is added to the walk
+        waiting (walk_chain_correction), so a chain ends where its commands add up to instead of
+        gathering every walk's shortfall; with none waiting it is walked on its own when beyond
+        walk_correction_min (walk_end_correction), unless the walk was stopped early (the person
+        stands on one leg) or was itself such a correction."""
         s = self.settings
+        chain = bool(self._walks)
+        if not (s.walk_chain_correction if chain else (s.walk_end_correction and not stopped and not self._correcting)):
+            return
         now = self._measured_stance(measured)
-        if not s.walk_chain_correction or self._walk_from is None or self._walk_from[1] is None or now is None:
+        if self._walk_from is None or self._walk_from[1] is None or now is None:
             return
         model_from, measured_from = self._walk_from
         planned = relative(model_from, self._stance(self.qp.data))
@@ -642,7 +657,12 @@ class BalanceController:
         self.last_shortfall = short
         if not within_limits(short, s.walk_correction_max):
             return  # not a shortfall: a slip, a push, a fall; left to the person's next commands
-        if within_limits(joined := compose(short, self._walks[0]), s.gait.footsteps.max_command):
+        if not chain:
+            if within_limits(short, s.walk_correction_min):
+                return  # close enough: a walk of a few millimetres is all start and end shift
+            self._walks.append(short)
+            self._end_correction = short
+        elif within_limits(joined := compose(short, self._walks[0]), s.gait.footsteps.max_command):
             self._walks[0] = joined
         else:  # a walk of its own before the next (one past walk_queue_max at most: one per walk's end)
             self._walks.appendleft(short)

@@ -174,27 +174,42 @@ def test_walk_ends_within_tolerance_of_the_commanded_displacement_without_fallin
     assert abs(turned - cmd.dtheta_rad) <= 0.03 + 0.1 * abs(cmd.dtheta_rad), f"turned {turned:.3f} rad"
 
 
-def test_a_chain_of_walks_adds_the_last_walks_shortfall_to_the_next_and_ends_nearer_the_commands() -> None:
-    """BalanceSettings.walk_chain_correction: a 0.3 m walk, and another sent while it runs (a walk of
-    its own, as the person's next loop). Each physical walk falls ~5 % short of the QP model's
-    (servo compliance); the second is lengthened by what the first fell short of, so the two end
-    nearer their 0.6 m than the open-loop chain (measured: 18 against 27 mm)."""
-    errors = {}
-    for on in (True, False):
-        periods, _, ctrl = run(20.0, walk=WalkCommand(0.3, 0.0, 0.0), walks_at={1.0: WalkCommand(0.3, 0.0, 0.0)},
-                               settings=BalanceSettings(walk_chain_correction=on))
+def test_walks_measure_their_shortfall_and_make_it_up_so_a_chain_ends_where_its_commands_add_up_to() -> None:
+    """A 0.3 m walk, and another sent while it runs (a walk of its own, as the person's next loop).
+    Each physical walk falls ~5 % short of the QP model's (servo compliance). Open loop the two
+    gather both shortfalls (measured: 27 mm); walk_chain_correction adds the first's to the second
+    (18 mm); walk_end_correction (default, with it) walks the second's on its own (3 mm)."""
+    errors, corrected = {}, {}
+    for chain, end in ((False, False), (True, False), (True, True)):
+        periods, _, ctrl = run(26.0, walk=WalkCommand(0.3, 0.0, 0.0), walks_at={1.0: WalkCommand(0.3, 0.0, 0.0)},
+                               settings=BalanceSettings(walk_chain_correction=chain, walk_end_correction=end))
         assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
         assert ctrl.gait is None and not ctrl.queued_walks and periods[-1].out.diagnostics.phase == "double"
-        assert ctrl.walks_corrected == (1 if on else 0)
-        if on:  # the first walk's shortfall, in its end frame: short ahead, little sideways or turned
+        if chain:  # the first walk's shortfall, in its end frame: short ahead, little sideways or turned
             dx, dy, dth = ctrl.last_shortfall
             assert 0.005 < dx < 0.03 and abs(dy) < 0.01 and abs(dth) < 0.03, ctrl.last_shortfall
         (p0, yaw0), (p1, _) = feet_frame(run(0.01)[0][0]), feet_frame(periods[-1])
         c, s_ = math.cos(yaw0), math.sin(yaw0)
         moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
-        errors[on] = float(np.linalg.norm(moved - np.array([0.6, 0.0])))
-    assert errors[True] <= errors[False] - 0.005, errors
-    assert errors[True] <= 0.025, errors
+        errors[chain, end] = float(np.linalg.norm(moved - np.array([0.6, 0.0])))
+        corrected[chain, end] = ctrl.walks_corrected
+    assert corrected == {(False, False): 0, (True, False): 1, (True, True): 2}, corrected
+    assert errors[False, False] > 0.02 and errors[True, False] <= errors[False, False] - 0.005, errors
+    assert errors[True, True] <= 0.008, errors
+
+
+def test_a_single_walk_makes_up_its_shortfall_with_a_short_walk_of_its_own() -> None:
+    """walk_end_correction: a 1 m walk lands 55 mm short in physics (0.945 m); the shortfall, measured
+    when it ends, is walked as a walk of its own (2 steps) and the robot ends within 1 cm of the 1 m,
+    one correction only (a correction's own shortfall is not walked again)."""
+    periods, _, ctrl = run(34.0, walk=WalkCommand(1.0, 0.0, 0.0))
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    assert ctrl.gait is None and not ctrl.queued_walks and ctrl.walks_corrected == 1
+    (p0, yaw0), (p1, yaw1) = feet_frame(run(0.01)[0][0]), feet_frame(periods[-1])
+    c, s_ = math.cos(yaw0), math.sin(yaw0)
+    moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
+    assert float(np.linalg.norm(moved - np.array([1.0, 0.0]))) <= 0.01, moved
+    assert abs(math.atan2(math.sin(yaw1 - yaw0), math.cos(yaw1 - yaw0))) <= 0.03
 
 
 def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a_short_one_is_undone() -> None:
