@@ -15,6 +15,7 @@ import json
 import os
 import socket
 import queue
+import re
 import threading
 import time
 from pathlib import Path
@@ -156,7 +157,10 @@ def clip_path(clip: str) -> str:
 
 
 def clip_name(clip: str) -> str:
-    return Path(clip.removeprefix("deepmimic:")).stem or "clip"
+    """The clip's run sub-folder: the file's stem or the DeepMimic name, with anything but letters,
+    digits, '.', '_' and '-' as '-' (``deepmimic:walk:cycles=2`` -> ``walk-cycles-2``: no ':' or '='
+    in a folder that is copied to other machines)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", Path(clip.removeprefix("deepmimic:")).stem).strip("-") or "clip"
 
 
 def replay_body(args: argparse.Namespace, clip: str) -> dict:

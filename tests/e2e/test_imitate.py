@@ -54,3 +54,12 @@ def test_one_command_imitates_a_clip_in_physics_and_writes_the_run_folder(tmp_pa
     states = [m.message for m in read_messages(folder / "run.mcap", topics=["nao/state"])]
     assert not any(st.fallen for st in states) and np.ptp([st.sim_time_s for st in states]) > 1.0
     assert (out / "batch.md").read_text().count("| walk |") == 1
+
+
+def test_run_folder_names_keep_to_portable_characters():
+    from shared.cli.imitate import clip_name
+
+    assert clip_name("deepmimic:walk:cycles=2") == "walk-cycles-2"
+    assert clip_name("walk") == "walk" and clip_name("deepmimic:dance_a") == "dance_a"
+    assert clip_name("/data/ntu/S001C001P001R001A010 (copy).skeleton") == "S001C001P001R001A010-copy"
+    assert clip_name("deepmimic:::") == "clip"
