@@ -627,15 +627,9 @@ class BalanceController:
         return WalkCommand(float(mid[0]), float(mid[1]), yaw)
 
     def _measured_stance(self, measured: MeasuredState | None) -> WalkCommand | None:
-        """_stance of the measured robot (forward kinematics of its joints and torso pose), None without a torso pose."""
-        if measured is None or measured.base_pos is None or measured.base_quat is None:
-            return None
-        d = self._fk
-        d.qpos[:3] = measured.base_pos
-        d.qpos[3:7] = np.asarray(measured.base_quat, dtype=float) / np.linalg.norm(measured.base_quat)
-        d.qpos[self.qp.qadr] = joint_vector(measured.q)
-        mujoco.mj_kinematics(self.model, d)
-        return self._stance(d)
+        """_stance of the measured robot, None without a torso pose."""
+        d = self._measured_kinematics(measured)
+        return None if d is None else self._stance(d)
 
     def _correct_walk(self, measured: MeasuredState | None, stopped: bool) -> None:
         """A walk just ended: what the robot fell short of it (the feet's planar displacement in the QP
@@ -804,6 +798,11 @@ class BalanceController:
 
     def _measured_heights(self, measured: MeasuredState | None) -> dict[str, float] | None:
         """Each foot's lowest sole corner above ground_z [m] in the measured robot (None without a torso pose)."""
+        d = self._measured_kinematics(measured)
+        return None if d is None else {s: float(self.feet.corners(d, s)[:, 2].min()) - self.ground_z for s in SIDES}
+
+    def _measured_kinematics(self, measured: MeasuredState | None):
+        """The forward-kinematics MjData posed as the measured robot (its joints and torso pose), None without a torso pose."""
         if measured is None or measured.base_pos is None or measured.base_quat is None:
             return None
         d = self._fk
@@ -811,15 +810,11 @@ class BalanceController:
         d.qpos[3:7] = np.asarray(measured.base_quat, dtype=float) / np.linalg.norm(measured.base_quat)
         d.qpos[self.qp.qadr] = joint_vector(measured.q)
         mujoco.mj_kinematics(self.model, d)
-        return {s: float(self.feet.corners(d, s)[:, 2].min()) - self.ground_z for s in SIDES}
+        return d
 
     def _measured_margin(self, measured: MeasuredState | None, sides: tuple[str, ...]) -> float:
-        if measured is None or measured.base_pos is None or measured.base_quat is None:
+        d = self._measured_kinematics(measured)
+        if d is None:
             return float("nan")
-        d = self._fk
-        d.qpos[:3] = measured.base_pos
-        d.qpos[3:7] = np.asarray(measured.base_quat, dtype=float) / np.linalg.norm(measured.base_quat)
-        d.qpos[self.qp.qadr] = joint_vector(measured.q)
-        mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
         return self.feet.polygon(d, support_sides(self.machine.mode)).distance_inside(d.subtree_com[self.qp.torso])
