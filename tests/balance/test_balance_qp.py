@@ -158,6 +158,9 @@ def test_a_relaxed_problem_makes_the_largest_share_of_the_feet_correction_the_bo
     qp.solve(problem._replace(b=0.8 * alpha * problem.b))
     with pytest.raises(SolverError):
         qp.solve(problem._replace(b=1.25 * alpha * problem.b))
+    for solver in SOLVERS[1:]:  # the qpsolvers back ends solve the same relaxed problem
+        other = WholeBodyQp(ctrl.model, QpSettings(solver=solver))
+        assert abs(float(other.solve(relax(problem)).slack[0]) - alpha) < 1e-3, solver
 
 
 def test_a_foot_the_joints_cannot_flatten_in_one_period_is_brought_back_by_the_relaxed_qp_not_held() -> None:
