@@ -18,7 +18,7 @@ from services.balance_control.footsteps import (
 from services.balance_control.gait import Gait, GaitSettings, preview_model
 from services.balance_control.preview import closed_loop
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, relax, rotation_error
-from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode, support_sides
+from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode
 from services.balance_control.transitions import (
     Phase, Snapshot, SupportMachine, TickPlan, TransitionSettings, flat, mode_from_contacts,
 )
@@ -817,4 +817,4 @@ class BalanceController:
         if d is None:
             return float("nan")
         mujoco.mj_comPos(self.model, d)
-        return self.feet.polygon(d, support_sides(self.machine.mode)).distance_inside(d.subtree_com[self.qp.torso])
+        return self.feet.polygon(d, sides).distance_inside(d.subtree_com[self.qp.torso])
