@@ -36,8 +36,9 @@ breaks become soft. The equalities hold in direction, only their drift correctio
 foot's planned twist) is cut to the fraction the joints can give, so a support foot is never let
 slide; v = 0, alpha = 0 satisfies it wherever the joints are inside their limits, so it is solvable
 where holding the pose is. Why: a held pose leaves the QP model where it was, so the same problem
-came back every period and stayed infeasible (a foot set down 0.013 rad off flat with its ankle roll
-at the limit: 110 periods held, 1.1 s, until the mode changed; relaxed: alpha 0.5, 2 periods).
+came back every period and stayed infeasible until the mode changed (scripts/bench_qp_failures.py:
+9-122 periods held a run; relaxed, 1-3 periods; in one case examined a foot had been set down
+0.013 rad off flat with its ankle roll at the limit).
 """
 
 from __future__ import annotations
