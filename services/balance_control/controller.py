@@ -132,7 +132,7 @@ class BalanceSettings:
     give; a hard row v = 0 breaks made soft) before holding the last stable pose. Holding leaves the
     QP model where it was, so the same problem failed again every period: the walk clip replayed at
     10/3 speed with 0-30 ms delivery jitter (scripts/bench_qp_failures.py --clips walk --seeds 0-39)
-    failed in double support in 21 of 40 runs and held 9-122 periods in each (in one case examined
+    failed in 21 of 40 runs and held 9-122 periods in each (in one case examined
     a quick lift and lower had set the foot down 0.013 rad off flat with its ankle roll at the limit); relaxed,
     the same runs solved 1-3 periods relaxed (alpha 0.43-0.99) and held none. No fall either way;
     punch (seeds 0-19) had no failed period. False: hold at once, as seed 2 prescribes.
