@@ -1,7 +1,7 @@
 """Stress the balance QP's failure path: fast replays with delivery jitter, QP relaxed vs held on failure.
 
     MUJOCO_GL=osmesa .venv/bin/python scripts/bench_qp_failures.py [--clips walk punch] [--seeds 0-9]
-        [--speed 3.333] [--passes 9] [--jitter-ms 30] [--json out.json]
+        [--speed 3.333] [--passes 9] [--jitter-ms 30] [--uncapped] [--json out.json]
 
 The in-process chain of scripts/bench_imitation_inprocess.py (DeepMimic clip -> Kinect noise ->
 MotionMapper -> BalanceController every 10 ms -> MuJoCo, lockstep), with the mapped stream sped up
@@ -13,7 +13,9 @@ twice on the same stream: ``relax`` (BalanceSettings.relax_failed_qp, the defaul
 solution is solved in its relaxed form, qp.relax) and ``hold`` (the seed's rule: hold the last
 stable pose). Per run: periods whose QP as posed failed, of them solved relaxed (with the smallest
 alpha, the share of the feet's correction made) and held, the longest held streak, and falls.
-Prints one line per run and the totals per clip and rule.
+Prints one line per run and the totals per clip and rule. ``--uncapped``: the support feet's drift
+correction not capped (BalanceSettings.foot_speed_max / foot_rate_max very large, as before the
+caps), which is what made the walk runs' QPs fail (21 of 40 runs, seeds 0-39); with the caps none did.
 """
 
 from __future__ import annotations
@@ -37,9 +39,10 @@ from services.capture_replay.readers import read_recording  # noqa: E402
 from services.simulation.physics import Simulator  # noqa: E402
 
 
-def run(rows, arrivals: np.ndarray, relax: bool, settle_s: float = 1.0, tail_s: float = 1.0) -> dict:
+def run(rows, arrivals: np.ndarray, relax: bool, settle_s: float = 1.0, tail_s: float = 1.0, uncapped: bool = False) -> dict:
     """The controller over the emissions `rows`, emission i handed over at `arrivals[i]` [s]."""
-    sim, ctrl = Simulator("nao"), BalanceController(BalanceSettings(relax_failed_qp=relax))
+    caps = {"foot_speed_max": 1e3, "foot_rate_max": 1e3} if uncapped else {}
+    sim, ctrl = Simulator("nao"), BalanceController(BalanceSettings(relax_failed_qp=relax, **caps))
     order = np.argsort(arrivals, kind="stable")
     n = int(round((float(arrivals.max()) + tail_s) / PERIOD_S))
     nxt, targets, mode, lean, walks = 0, None, "double", None, []
@@ -94,11 +97,13 @@ def main() -> int:
     parser.add_argument("--passes", type=int, default=9)
     parser.add_argument("--jitter-ms", type=float, default=30.0)
     parser.add_argument("--settle-s", type=float, default=1.0)
+    parser.add_argument("--uncapped", action="store_true", help="the feet's drift correction not capped (as before the caps)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     noise = NoiseSettings(jitter_m=0.006, leap_rate=0.005)
     report: dict[str, list[dict]] = {}
-    print(f"speed {args.speed:.3g}, {args.passes} passes, delivery jitter 0-{args.jitter_ms:g} ms; per run: "
+    print(f"speed {args.speed:.3g}, {args.passes} passes, delivery jitter 0-{args.jitter_ms:g} ms"
+          f"{', feet correction uncapped' if args.uncapped else ''}; per run: "
           "QP failed as posed / solved relaxed (smallest alpha) / held (longest streak) periods, fall")
     for clip in args.clips:
         seq = read_recording(f"deepmimic:{clip}")
@@ -108,7 +113,7 @@ def main() -> int:
             delay = np.random.default_rng(1000 + seed).uniform(0.0, args.jitter_ms * 1e-3, len(rows))
             arrivals = np.array([args.settle_s + r[0] for r in rows]) + delay
             for rule in ("relax", "hold"):
-                r = {"clip": clip, "seed": seed, "rule": rule, **run(rows, arrivals, rule == "relax", args.settle_s)}
+                r = {"clip": clip, "seed": seed, "rule": rule, **run(rows, arrivals, rule == "relax", args.settle_s, uncapped=args.uncapped)}
                 report.setdefault(f"{clip}/{rule}", []).append(r)
                 alpha = f" ({r['alpha_min']:.2f})" if r["alpha_min"] is not None else ""
                 fall = f", fell at {r['fell_at_s']} s" if r["fell_at_s"] is not None else ""

@@ -127,12 +127,18 @@ class BalanceSettings:
     a 15-51-step walk took 2-5 ms on top of the period's 2.5-3 ms, which held up the command that
     answered any targets arriving meanwhile (balance-control's capture -> command p99). A walk
     queued after the robot has already stood walk_settle_s starts 3 periods later than before.
+    foot_speed_max [m/s] / foot_rate_max [rad/s]: caps on each support foot's drift correction
+    (foot_gain error / dt; above 1 mm / 6 mrad of error). Uncapped, a foot set down 0.013 rad off
+    flat with its ankle roll at the limit asked 0.66 rad/s of the other joints in one period, more
+    than they could give, and the QP had no solution: scripts/bench_qp_failures.py --clips walk
+    --seeds 0-39 (--uncapped) failed in 21 of 40 runs uncapped, in none capped (the development clips' judged
+    figures the same within .0005, scripts/bench_imitation_inprocess.py --seed 0).
     relax_failed_qp: when the QP has no solution, solve its relaxed problem (qp.relax: the feet's
     drift correction, and the swing foot's planned twist, cut to the share alpha the joints can
     give; a hard row v = 0 breaks made soft) before holding the last stable pose. Holding leaves the
     QP model where it was, so the same problem failed again every period: the walk clip replayed at
-    10/3 speed with 0-30 ms delivery jitter (scripts/bench_qp_failures.py --clips walk --seeds 0-39)
-    failed in 21 of 40 runs and held 9-122 periods in each (in one case examined
+    10/3 speed with 0-30 ms delivery jitter (scripts/bench_qp_failures.py --clips walk --seeds 0-39 --uncapped,
+    before foot_rate_max capped the correction that failed there) failed in 21 of 40 runs and held 9-122 periods in each (in one case examined
     a quick lift and lower had set the foot down 0.013 rad off flat with its ankle roll at the limit); relaxed,
     the same runs solved 1-3 periods relaxed (alpha 0.43-0.99) and held none. No fall either way;
     punch (seeds 0-19) had no failed period. False: hold at once, as seed 2 prescribes.
@@ -155,6 +161,8 @@ class BalanceSettings:
     dt_s: float = 0.01
     target_gain: float = 0.1
     foot_gain: float = 0.5
+    foot_speed_max: float = 0.05
+    foot_rate_max: float = 0.3
     task_gain: float = 0.3
     polygon_time_s: float = 0.25
     com_time_s: float = 0.3
@@ -193,6 +201,8 @@ class BalanceSettings:
     def __post_init__(self) -> None:
         if abs(self.qp.dt_s - self.dt_s) > 1e-12:
             object.__setattr__(self, "qp", QpSettings(**{**self.qp.__dict__, "dt_s": self.dt_s}))
+        if not (self.foot_speed_max > 0 and self.foot_rate_max > 0):
+            raise ModelError(f"BalanceSettings: foot_speed_max and foot_rate_max must be > 0, got {self.foot_speed_max}, {self.foot_rate_max}")
         if not (0 < self.target_gain <= 1 and 0 < self.foot_gain <= 1 and 0 < self.task_gain <= 1):
             raise ModelError("BalanceSettings: target_gain, foot_gain and task_gain must lie in (0, 1]")
         if not self.walk_arm_speed > 0:
@@ -743,8 +753,9 @@ class BalanceController:
         eqs: list[Equality] = []
         for side in plan.fixed:
             ref, pose = self.refs[side], self.feet.pose(qp.data, side)
-            err = np.concatenate([ref.position - pose.position, rotation_error(pose.rotation, ref.rotation)])
-            eqs.append(Equality(qp.site_jacobian(self._site[side]), s.foot_gain * err / dt))
+            lin = _clip_norm(s.foot_gain * (ref.position - pose.position) / dt, s.foot_speed_max)
+            ang = _clip_norm(s.foot_gain * rotation_error(pose.rotation, ref.rotation) / dt, s.foot_rate_max)
+            eqs.append(Equality(qp.site_jacobian(self._site[side]), np.concatenate([lin, ang])))
         if plan.swing is not None and plan.swing_hard:
             eqs.append(Equality(qp.site_jacobian(self._site[plan.swing.side]), self._swing_velocity(plan)))
         ineqs: list[Inequality] = []

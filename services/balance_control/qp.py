@@ -14,7 +14,8 @@ Formulation, solved once per control period dt (10 ms by default):
   tasks 1/2 w ||J v - x_dot*||^2: CoM xy toward a target (shift, single support, walking: the ZMP
   preview CoM), CoM height, swing-foot twist, torso heading (walking);
 * equalities: each support foot's 6-D sole twist J_foot v = foot_gain e / dt (e: its pose error to
-  the fixed, flat reference: zero drift), the swing foot's twist while walking, and
+  the fixed, flat reference: zero drift; its linear and angular parts capped at the controller's
+  foot_speed_max / foot_rate_max), the swing foot's twist while walking, and
   RHipYawPitch rate = LHipYawPitch rate (one motor) (eq. 35);
 * inequalities (eq. 36): CoM xy speed |J_com,xy v| <= max_com_speed (quasi-static motion);
   n_i . J_com,xy v <= max(d_i / polygon_time_s, -com_speed) for each edge i of the current
@@ -36,9 +37,9 @@ breaks become soft. The equalities hold in direction, only their drift correctio
 foot's planned twist) is cut to the fraction the joints can give, so a support foot is never let
 slide; v = 0, alpha = 0 satisfies it wherever the joints are inside their limits, so it is solvable
 where holding the pose is. Why: a held pose leaves the QP model where it was, so the same problem
-came back every period and stayed infeasible until the mode changed (scripts/bench_qp_failures.py:
-9-122 periods held a run; relaxed, 1-3 periods; in one case examined a foot had been set down
-0.013 rad off flat with its ankle roll at the limit).
+came back every period and stayed infeasible until the mode changed (scripts/bench_qp_failures.py,
+before the feet's drift correction was capped: 9-122 periods held a run; relaxed, 1-3 periods; in
+one case examined a foot had been set down 0.013 rad off flat with its ankle roll at the limit).
 """
 
 from __future__ import annotations

@@ -106,10 +106,10 @@ def test_an_infeasible_problem_raises_solver_error_carrying_the_problem(solver: 
 
 def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() -> None:
     """A fixed foot's reference 5 cm above where the foot is asks it to move at 2.5 m/s within one
-    period, beyond the leg joints' speed bounds: the feet rows and the bounds cannot both hold, every
+    period (the correction uncapped), beyond the leg joints' speed bounds: the feet rows and the bounds cannot both hold, every
     period is infeasible and held (relax_failed_qp off: the seed's rule); with the reference back in
     place the QP solves again."""
-    ctrl = BalanceController(BalanceSettings(relax_failed_qp=False))
+    ctrl = BalanceController(BalanceSettings(relax_failed_qp=False, **UNCAPPED))
     ctrl.step({}, "double")
     act = [NAO_JOINTS.index(n) for n in ACTUATED_JOINTS]
     prev = ctrl.stable_pose[act]
@@ -128,10 +128,15 @@ def test_controller_holds_the_last_stable_pose_on_solver_failure_and_recovers() 
     assert not np.array_equal(out.stable, prev)
 
 
-def _foot_off_flat(settings: BalanceSettings = BalanceSettings()) -> BalanceController:
+UNCAPPED = {"foot_speed_max": 1e3, "foot_rate_max": 1e3}
+"""The support feet's drift correction not capped (BalanceSettings.foot_speed_max / foot_rate_max):
+how these tests make a problem without a solution, to exercise what follows a failed QP."""
+
+
+def _foot_off_flat(settings: BalanceSettings = BalanceSettings(**UNCAPPED)) -> BalanceController:
     """A controller standing in double support whose QP model's left ankle roll has been turned
     0.4 rad (the left sole off flat, 18 mm from its pinned pose, as a quick touch-down can leave it):
-    closing that at foot_gain in one period asks ~20 rad/s of the ankle, beyond every bound."""
+    closing that at foot_gain in one period (uncapped) asks ~20 rad/s of the ankle, beyond every bound."""
     ctrl = BalanceController(settings)
     ctrl.step({}, "double")
     qp = ctrl.qp
@@ -144,7 +149,7 @@ def test_a_relaxed_problem_makes_the_largest_share_of_the_feet_correction_the_bo
     """qp.relax: A v = alpha b with alpha in [0, 1] as near 1 as the bounds let it be; the joints'
     bounds and the equality directions hold exactly. alpha is (nearly) the largest share: the
     problem with its right-hand side cut to 0.8 alpha solves, cut to 1.25 alpha it still fails."""
-    ctrl = _foot_off_flat(BalanceSettings(relax_failed_qp=False))
+    ctrl = _foot_off_flat(BalanceSettings(relax_failed_qp=False, **UNCAPPED))
     assert ctrl.step({}, "double").diagnostics.held
     problem, qp = ctrl.last_problem, ctrl.qp
     with pytest.raises(SolverError):
@@ -168,7 +173,7 @@ def test_a_foot_the_joints_cannot_flatten_in_one_period_is_brought_back_by_the_r
     (the model does not move), the relaxed problem turns the foot back flat onto its pinned pose
     within 20 periods (10 at a fraction alpha < 1 of the correction, then as posed again), the
     other foot within 1 mm of where it was; held never."""
-    held = _foot_off_flat(BalanceSettings(relax_failed_qp=False))
+    held = _foot_off_flat(BalanceSettings(relax_failed_qp=False, **UNCAPPED))
     assert all(held.step({}, "double").diagnostics.held for _ in range(30)), "the hold rule never gets out"
     ctrl = _foot_off_flat()
     d = ctrl.qp.data
@@ -187,6 +192,23 @@ def test_a_foot_the_joints_cannot_flatten_in_one_period_is_brought_back_by_the_r
     assert np.linalg.norm(rotation_error(left.rotation, ref.rotation)) < 1e-3
     assert np.linalg.norm(left.position - ref.position) < 1e-4
     assert drift < 1e-3, f"the other foot moved {drift * 1e3:.2f} mm"
+
+
+def test_a_support_foots_drift_correction_is_capped_so_a_foot_far_off_its_pose_is_brought_back_as_posed() -> None:
+    """BalanceSettings.foot_speed_max / foot_rate_max (default): the same foot 0.4 rad off flat is
+    turned back at no more than foot_rate_max, every period solved as posed (no failure, nothing
+    relaxed), and ends flat on its pinned pose."""
+    ctrl = _foot_off_flat(BalanceSettings())
+    d, cap = ctrl.qp.data, ctrl.settings.foot_rate_max * ctrl.settings.dt_s
+    errors = []
+    for _ in range(250):
+        diag = ctrl.step({}, "double").diagnostics
+        assert diag.error is None and diag.correction == 1.0, diag.qp_status
+        left, ref = ctrl.feet.pose(d, "left"), ctrl.refs["left"]
+        errors.append(float(np.linalg.norm(rotation_error(left.rotation, ref.rotation))))
+    steps = -np.diff(errors)
+    assert steps.max() <= 1.05 * cap, f"turned {steps.max():.4f} rad in a period, cap {cap:.4f}"
+    assert errors[0] > 0.35 and errors[-1] < 1e-3, (errors[0], errors[-1])
 
 
 def _hardened(problem: Problem) -> Problem:
