@@ -6,7 +6,10 @@
 
 Clips are DeepMimic names, ``walk:cycles=4`` included (capture_replay.readers.deepmimic, Cycles).
 Walk commands reach the controller as balance-control passes them: cut to the planner's limits
-(BalanceController.walk_pieces) and queued (BalanceController.queue_walk).
+(BalanceController.walk_pieces) and queued (BalanceController.queue_walk). Per clip it prints what
+the commands compose to (footsteps.compose) and where the QP run's robot ended (torso x, y, yaw and
+the feet's midpoint, from its start at the origin): a walk outlasts the clip, so give it a
+``--tail-s`` long enough (``--clips walk:cycles=4 --passes 1 --tail-s 115``).
 
 The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
 simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
@@ -51,6 +54,7 @@ import math
 import os
 import sys
 import time
+from functools import reduce
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
@@ -60,7 +64,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from services.balance_control.controller import BalanceController, BalanceSettings, MeasuredState  # noqa: E402
-from services.balance_control.footsteps import WalkCommand  # noqa: E402
+from services.balance_control.footsteps import WalkCommand, compose  # noqa: E402
 from services.balance_control.qp import QpSettings  # noqa: E402
 from services.balance_control.support import support_sides  # noqa: E402
 from services.balance_control.transitions import flat  # noqa: E402
@@ -177,9 +181,14 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     for w in gaits:
         g = w.pop("gait")
         w.update(steps=len(g.steps), stopped=g.stopped_at is not None, length_s=g.length * PERIOD_S)
+    end = sim.snapshot()
+    w, x, y, z = end.base_quaternion
+    feet = 0.5 * (sim.data.site("l_foot").xpos + sim.data.site("r_foot").xpos)
     return {"gaits": gaits, "frames": frames, "fell_at_s": fell_at, "n_frames": len(rows), "solve_ms": solve_ms,
             "qp_margin": qp_margin, "phys_margin": phys_margin, "robot_singles": singles,
-            "wall_s": time.perf_counter() - t0}
+            "end_torso": [float(end.base_position[0]), float(end.base_position[1]),
+                          math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))],
+            "end_feet": [float(feet[0]), float(feet[1])], "wall_s": time.perf_counter() - t0}
 
 
 def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> dict:
@@ -245,7 +254,8 @@ def summarise(res: dict) -> dict:
            "qp_margin_min_m": min(res["qp_margin"]) if res["qp_margin"] else None,
            "qp_p50_ms": float(np.percentile(res["solve_ms"], 50)) if res["solve_ms"] else None,
            "qp_p99_ms": float(np.percentile(res["solve_ms"], 99)) if res["solve_ms"] else None,
-           "wall_s": res["wall_s"], "phases": {}, "robot_phases": {}, "attribution": {}}
+           "wall_s": res["wall_s"], "phases": {}, "robot_phases": {}, "attribution": {},
+           "end_torso": res.get("end_torso"), "end_feet": res.get("end_feet")}
     for ph in ("D", "S", "W", "all"):
         fr = [f for f in res["frames"] if ph == "all" or f["phase"] == ph]
         if fr:
@@ -392,6 +402,12 @@ def main() -> int:
         cmds = [r[5] for r in rows if r[5] is not None]
         print(f"  walk commands {len(cmds)}: |dx, dy| " + ", ".join(f"{math.hypot(c.dx_m, c.dy_m):.2f}" for c in cmds)
               + " m, |ω| " + ", ".join(f"{abs(c.dtheta_rad):.2f}" for c in cmds) + " rad")
+        if cmds:
+            total = reduce(compose, cmds)
+            t, f = runs["qp"]["end_torso"], runs["qp"]["end_feet"]
+            print(f"  the commands compose to dx {total.dx_m:.3f} dy {total.dy_m:.3f} m, dθ {total.dtheta_rad:.3f} rad; "
+                  f"the qp robot's torso ended at x {t[0]:.3f} y {t[1]:.3f} m, yaw {t[2]:.3f} rad (feet midpoint "
+                  f"{f[0]:.3f}, {f[1]:.3f}) after --tail-s {args.tail_s:g} s (a long walk needs a long tail)")
         for label, s_ in runs.items():
             g = s_.get("gaits", {})
             if g.get("n"):

@@ -150,10 +150,11 @@ class BalanceSettings:
     physical steps land 1-4 mm short of the plan (servo compliance; measured over a 1 m walk: each
     foot moved 946-949 of the model's 1000 mm in the air and slid 9-12 mm on the ground), so a walk
     ended ~5 % short and a chain gathered every walk's shortfall. deepmimic:walk:cycles=4 (five
-    commands adding up to 4.88 m ahead, 0.05 m right, 0.20 rad; the in-process chain run 115 s past
-    the clip): open loop 4.74 m ahead, 0.31 m right, turned 0.11 rad; chain 4.86 m, 0.12 m, 0.16
-    rad (five corrections of 2-26 mm and up to 0.017 rad, two walked on their own); chain and end
-    4.89 m, 0.12 m, 0.19 rad. A 1 m walk: 0.945 m open loop, within 3.1 mm with the end correction
+    commands adding up to 4.88 m ahead, 0.05 m right, 0.20 rad; scripts/bench_imitation_inprocess.py
+    --clips walk:cycles=4 --passes 1 --tail-s 115 --no-bypass), the torso: open loop 4.74 m ahead,
+    0.31 m right, turned 0.11 rad; chain 4.86 m, 0.12 m, 0.16 rad (five corrections of 2-26 mm and
+    up to 0.017 rad, two walked on their own); chain and end 4.89 m, 0.12 m, 0.19 rad, the feet's
+    midpoint 4.877 m ahead and 0.093 m right. A 1 m walk: 0.945 m open loop, within 3.1 mm with the end correction
     (a 2-step walk, ~3 s more). walk_correction_max: a shortfall beyond ±(dx, dy [m], dtheta [rad])
     is not one (a slip, a push) and is left alone.
     """
