@@ -163,6 +163,22 @@ def clip_name(clip: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "-", Path(clip.removeprefix("deepmimic:")).stem).strip("-") or "clip"
 
 
+def clip_folders(clips: list[str]) -> list[str]:
+    """One run sub-folder per clip, in order: ``clip_name``, with ``-2``, ``-3``, ... for a name an
+    earlier clip of the batch already has (``a/walk.bvh`` and ``b/walk.bvh``, or one clip given
+    twice), so no clip's results overwrite another's."""
+    used: set[str] = set()
+    names = []
+    for clip in clips:
+        base = name = clip_name(clip)
+        k = 2
+        while name in used:
+            name, k = f"{base}-{k}", k + 1
+        used.add(name)
+        names.append(name)
+    return names
+
+
 def replay_body(args: argparse.Namespace, clip: str) -> dict:
     body: dict = {"path": clip_path(clip), "seed": args.seed,
                   "timing": {"speed": args.speed, "start_s": args.start, "stop_s": args.stop, "loop": args.passes > 1}}
@@ -263,8 +279,7 @@ def run(args: argparse.Namespace) -> int:
             rec = Recorder(session, keys)
             summaries: dict[str, dict] = {}
             try:
-                for clip in args.clips:
-                    name = clip_name(clip)
+                for clip, name in zip(args.clips, clip_folders(args.clips)):
                     try:
                         summaries[name] = imitate_clip(session, keys, rec, args, clip, out / name)
                     except MimicError as exc:

@@ -63,3 +63,11 @@ def test_run_folder_names_keep_to_portable_characters():
     assert clip_name("walk") == "walk" and clip_name("deepmimic:dance_a") == "dance_a"
     assert clip_name("/data/ntu/S001C001P001R001A010 (copy).skeleton") == "S001C001P001R001A010-copy"
     assert clip_name("deepmimic:::") == "clip"
+
+
+def test_clips_with_the_same_name_get_folders_of_their_own() -> None:
+    from shared.cli.imitate import clip_folders
+
+    clips = ["/a/walk.bvh", "/b/walk.bvh", "walk-2", "deepmimic:walk", "kick"]
+    assert clip_folders(clips) == ["walk", "walk-2", "walk-2-2", "walk-3", "kick"]
+    assert clip_folders(["kick", "punch"]) == ["kick", "punch"]
