@@ -99,12 +99,14 @@ def main() -> int:
         print(f"  {clip}: frames {qp['frames']} | {by['frames']}; phases {qp['frames_per_phase']}")
         print(f"    falls            {qp['falls']:6d} | {by['falls']:6d} | {by['falls'] - qp['falls']:+d}")
         mapped = (qp.get("similarity_targets") or {})
+        speeds = (qp.get("similarity_at_joint_speeds") or {})
         for key, label in (("wbf_mean", "WBF"), ("llf_mean", "LLF")):
             for p in ("D", "S", "W"):
                 a, b = qp[key][p], by[key][p]
                 diff = "" if a is None or b is None else f"{b - a:+.3f}"
-                m = mapped.get(p, {}).get(key)
-                print(f"    {label} {p}            {_f(a)} | {_f(b)} | {diff:>6}   (mapping only {_f(m)})")
+                m, v = mapped.get(p, {}).get(key), speeds.get(p, {}).get(key)
+                print(f"    {label} {p}            {_f(a)} | {_f(b)} | {diff:>6}   (mapping only {_f(m)}, "
+                      f"at the NAO's joint speeds {_f(v)})")
         print(f"    mode switches    {qp['mode_switches']:6d} | {by['mode_switches']:6d}   false: {qp.get('false_mode_switches')} | "
               f"{by.get('false_mode_switches')} of {qp.get('assessed')} | {by.get('assessed')} assessed")
         cm_a, cm_b = qp["com_margin"]["all"]["min_m"], by["com_margin"]["all"]["min_m"]

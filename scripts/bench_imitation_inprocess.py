@@ -42,7 +42,10 @@ orientation, to split the loss between the QP and the servos. Stance lines (json
 phase, the median (and p90) gap between the stance the mapped leg targets imply (the left foot relative
 to the right, BalanceController.target_stance: dx, dy in the right sole's level frame, dyaw) and the
 robot's in physics, raw and clamped to one step's limits (what a step could close). QP p50/p99: solve time per control period
-[ms] (noisy: the machine is shared).
+[ms] (noisy: the machine is shared). Rows "map", "map@v", "map@qpv" under each clip's runs: per
+phase the mapping alone, and the mapped targets followed at the vendor's maximum joint speeds and
+at the QP's bounds (services/evaluation/speed_limit.py: no balance, no lag, no look-ahead), judged
+like the mapping alone: what the NAO's joint speeds leave of the mapping.
 """
 
 from __future__ import annotations
@@ -72,12 +75,13 @@ from services.capture_replay.noise import NoiseSettings, apply_noise  # noqa: E4
 from services.capture_replay.readers import read_recording  # noqa: E402
 from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
 from services.evaluation.similarity import align_lower_torso, similarity  # noqa: E402
+from services.evaluation.speed_limit import follow  # noqa: E402
 from services.motion_mapping.mapper import MapperSettings, MotionMapper  # noqa: E402
 from services.motion_mapping.locomotion import LocomotionSettings  # noqa: E402
 from services.motion_mapping.mode_switch import ModeSwitchSettings, SupportMode  # noqa: E402
 from services.simulation.physics import Simulator  # noqa: E402
 from services.simulation.support import signed_distance_inside  # noqa: E402
-from shared.robots.nao import NAO_JOINTS, joint_limits  # noqa: E402
+from shared.robots.nao import NAO_JOINTS, joint_limits, stand_pose, velocity_limits  # noqa: E402
 
 PERIOD_S = 0.01
 MODE_NAMES = {SupportMode.DOUBLE: "double", SupportMode.SINGLE_LEFT: "left", SupportMode.SINGLE_RIGHT: "right",
@@ -105,6 +109,23 @@ def map_stream(seq, passes: int, mapper_settings: MapperSettings = MapperSetting
     return rows
 
 
+def speed_limited(rows, settings: BalanceSettings) -> dict[str, np.ndarray]:
+    """The mapped targets as joints with only speed limits follow them (services/evaluation/speed_limit.py),
+    one row per emission in NAO_JOINTS order: at the vendor's maximum speeds ("vmax") and at the QP's
+    bounds ("qpv": velocity_scale of them, the legs' and the upper body's apart; QpSettings)."""
+    vendor = velocity_limits()
+    v = np.array([vendor[n] for n in NAO_JOINTS])
+    q = settings.qp
+    leg = np.array([any(k in n for k in ("Hip", "Knee", "Ankle")) for n in NAO_JOINTS])
+    scale = np.where(leg, q.leg_velocity_scale or q.velocity_scale, q.upper_velocity_scale or q.velocity_scale)
+    lim = joint_limits()
+    lo, hi = np.array([lim[n][0] for n in NAO_JOINTS]), np.array([lim[n][1] for n in NAO_JOINTS])
+    times = np.array([r[0] for r in rows])
+    targets = np.array([[r[2].get(n, np.nan) for n in NAO_JOINTS] for r in rows])
+    start = np.array([stand_pose()[n] for n in NAO_JOINTS])
+    return {k: follow(times, targets, vm, start, lo, hi) for k, vm in (("vmax", v), ("qpv", v * scale))}
+
+
 def false_switches(noisy_rows, clean_rows, window: int = 3) -> int:
     clean = [(i, r[4]) for i, r in enumerate(clean_rows) if r[4] is not None]
     bad = 0
@@ -129,6 +150,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     frames: list[dict] = []
     solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
     fell_at = None
+    followed = speed_limited(rows, settings)
     gaits: list[dict] = []  # each walk the robot started: planned steps, steps kept, stopped early, length [s]
     pending_eval = None  # index of the frame whose answer is the state before the next emission
     t0 = time.perf_counter()
@@ -137,7 +159,8 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
         if nxt < len(rows) and t + 1e-9 >= frame_t[nxt]:
             # the robot's answer to the previous frame: its state now, before this frame's command
             if pending_eval is not None:
-                frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl))
+                frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl,
+                                        {k: f[pending_eval] for k, f in followed.items()}))
             while nxt < len(rows) and t + 1e-9 >= frame_t[nxt]:
                 _, _, targets, mode, _, w, lean = rows[nxt]
                 lean = lean if tilt else None
@@ -176,7 +199,8 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
             fell_at = after.sim_time_s
             break
     if pending_eval is not None and fell_at is None:
-        frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl))
+        frames.append(_evaluate(rows[pending_eval], sim.snapshot(), skel, None if bypass else ctrl,
+                                {k: f[pending_eval] for k, f in followed.items()}))
     singles = sum(1 for a, b in zip(robot_modes, robot_modes[1:]) if b in ("left", "right") and a != b)
     for w in gaits:
         g = w.pop("gait")
@@ -191,9 +215,10 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
             "end_feet": [float(feet[0]), float(feet[1])], "wall_s": time.perf_counter() - t0}
 
 
-def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> dict:
+def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None, followed: dict[str, np.ndarray]) -> dict:
     """Similarity of the robot's answer (measured joints and torso orientation), of the mapped targets
-    (upright) and, with the QP, of the stable pose Theta_S in the QP model's torso orientation."""
+    (lower torso aligned, and upright), of the speed-limited followers of the targets (aligned) and,
+    with the QP, of the stable pose Theta_S in the QP model's torso orientation."""
     _, human, targets, mode, _, _, _ = row
     angles = dict(zip(snap.names, snap.positions.tolist()))
     robot = to_camera(skel.pose(angles, base_wxyz=snap.base_quaternion))
@@ -203,6 +228,9 @@ def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None) -> d
            "mapup_wbf": float(mu.wbf), "mapup_llf": float(mu.llf),
            "wbf_links": s.wbf_links.tolist(), "map_wbf_links": m.wbf_links.tolist(),
            "llf_links": s.llf_links.tolist(), "map_llf_links": m.llf_links.tolist()}
+    for key, q in followed.items():
+        fs = similarity(human, align_lower_torso(to_camera(skel.pose(dict(zip(NAO_JOINTS, q.tolist())))), human))
+        out.update({f"{key}_wbf": float(fs.wbf), f"{key}_llf": float(fs.llf)})
     if ctrl is not None:
         stable = dict(zip(NAO_JOINTS, ctrl.stable_pose.tolist()))
         q = to_camera(skel.pose(stable, base_wxyz=ctrl.qp.data.qpos[3:7].copy()))
@@ -234,7 +262,8 @@ def _physical_stance(ctrl: BalanceController, snap) -> list[float]:
 _FK: dict[int, mujoco.MjData] = {}
 
 
-_KEYS = ("wbf", "llf", "map_wbf", "map_llf", "mapup_wbf", "mapup_llf", "qp_wbf", "qp_llf")
+_KEYS = ("wbf", "llf", "map_wbf", "map_llf", "mapup_wbf", "mapup_llf", "vmax_wbf", "vmax_llf", "qpv_wbf", "qpv_llf",
+         "qp_wbf", "qp_llf")
 #: the robot's activity per judged frame (its balancer phase): imitating (double, single), in a
 #: support transition (shift, lift, flatten, lower) or walking (the gait generator's legs)
 ACTIVITY = {"double": "imitating", "single": "imitating", "shift": "transition", "lift": "transition",
@@ -336,6 +365,13 @@ def print_table(clip: str, switches: int, false: int, results: dict[str, dict]) 
         qp = f"{s['qp_p50_ms']:.2f}/{s['qp_p99_ms']:.2f}" if s["qp_p50_ms"] is not None else "–"
         print(f"  {label:<7} {fall:>4} {s['frames_judged']:>4}/{s['frames']:<4} {s['robot_singles']:>6} {cells[0]:>20} "
               f"{cells[1]:>20} {cells[2]:>20} {allc:>12} {walkc:>13} {stc:>19} {mapc:>12} {com:>21} {qp:>16}")
+    s = next(iter(results.values()))
+    for label, key in (("map", "map"), ("map@v", "vmax"), ("map@qpv", "qpv")):
+        cells = []
+        for ph in ("D", "S", "W", "all"):
+            p = s["phases"].get(ph)
+            cells.append(f"{p[key + '_wbf']:.3f}/{p[key + '_llf']:.3f}" + (f" ({p['n']:3d})" if ph != "all" else "") if p else "–")
+        print(f"  {label:<7} {'':>4} {'':>9} {'':>6} {cells[0]:>20} {cells[1]:>20} {cells[2]:>20} {cells[3]:>12}")
 
 
 def _replace(obj, path: list[str], value: float):

@@ -41,9 +41,15 @@ def test_one_command_imitates_a_clip_in_physics_and_writes_the_run_folder(tmp_pa
     sim = s["similarity"]
     assert sim["source"] == "reports" and sim["all"]["frames"] >= s["frames"] - 3
     assert 0.5 < sim["all"]["wbf_mean"] <= 1 and 0.5 < sim["all"]["llf_mean"] <= 1
+    mapped, speeds = s["similarity_targets"]["all"], s["similarity_at_joint_speeds"]["all"]
+    assert speeds["frames"] == mapped["frames"] >= s["frames"] - 3
+    # the walking person's joints stay within the NAO's speeds but for a few frames: the followed
+    # mapping is the mapping within .02, and never better than it by more than noise
+    assert mapped["wbf_mean"] - 0.02 < speeds["wbf_mean"] < mapped["wbf_mean"] + 0.002
     assert s["balance_control"]["bypass"] is False and s["balance_control"]["resets"] >= 1
     assert s["mapping"] == {"method": "ga_lvvj", "upper_frame_blend": 1.0, "heading_window_s": 0.0}  # the mapping the clip ran with
-    for name in [*FIGURES.values(), "report.md", "joint_errors.md", "joints.csv", "modes.csv", "video.mp4"]:
+    for name in [*FIGURES.values(), "report.md", "joint_errors.md", "joints.csv", "modes.csv", "video.mp4",
+                 "similarity_joint_speeds.csv"]:
         assert (folder / name).stat().st_size > 0, name
     video = imageio.get_reader(folder / "video.mp4")
     frame = video.get_data(0)

@@ -173,3 +173,27 @@ def test_a_log_without_run_topics_is_refused_with_the_file_named(tmp_path):
         w.write("capture/status", ReplayStatus.build(replay_id="x", state="started", path="p", frames_sent=0, frames_total=0))
     with pytest.raises(RecordingError, match="other.mcap"):
         write_report(tmp_path / "other.mcap", tmp_path / "out")
+
+
+def test_the_mapping_at_the_naos_joint_speeds_is_the_mapping_where_the_joints_keep_up(tmp_path, monkeypatch):
+    """The scripted targets move 0.63 rad/s at most, far below the NAO's joint speeds: followed at those
+    speeds they are the mapping alone, frame for frame, once the joints have come from the stand pose
+    to the first targets (up to 0.2 rad away: the first frame); at 0.05 rad/s they stay near the stand
+    pose, which scores otherwise (the scripted targets are not the clip's person, so not lower)."""
+    from shared.robots import nao
+
+    synth.synth_run(tmp_path / "run.mcap", similarity=False)
+    s = write_report(tmp_path / "run.mcap", tmp_path / "out").summary
+    mapped, speeds = s["similarity_targets"], s["similarity_at_joint_speeds"]
+    assert speeds["source"] == "computed" and "similarity_joint_speeds.csv" in s["files"]
+    slow = {int(r["frame_index"]): float(r["wbf"]) for r in _rows(tmp_path / "out" / "similarity_joint_speeds.csv") if r["wbf"]}
+    fast = {int(r["frame_index"]): float(r["wbf"]) for r in _rows(tmp_path / "out" / "similarity_targets.csv") if r["wbf"]}
+    assert slow.keys() == fast.keys() and len(slow) == mapped["all"]["frames"]
+    first = min(slow)
+    assert abs(slow[first] - fast[first]) > 1e-6  # not there yet
+    assert max(abs(slow[f] - fast[f]) for f in slow if f > first) < 1e-9
+    vmax = nao.velocity_limits()
+    monkeypatch.setattr(nao, "velocity_limits", lambda *a: {k: 0.05 for k in vmax})
+    s = write_report(tmp_path / "run.mcap", tmp_path / "out2").summary
+    assert abs(s["similarity_at_joint_speeds"]["all"]["wbf_mean"] - mapped["all"]["wbf_mean"]) > 0.01
+    assert "mapping at the NAO's joint speeds" in (tmp_path / "out2" / "report.md").read_text()

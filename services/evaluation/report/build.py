@@ -15,7 +15,7 @@ from services.evaluation.report.load import load_run
 from services.evaluation.report.summary import build_summary
 from services.evaluation.report.tables import (
     error_markdown, error_table, fall_events, falls_table, frame_similarity, joint_trajectories, joints_table, margin_table,
-    mode_timeline, similarity_table, write_csv,
+    mode_timeline, similarity_table, speed_limited_similarity, write_csv,
 )
 
 
@@ -51,7 +51,8 @@ def _report_md(summary: dict, table_md: str, figures: dict[str, Path]) -> str:
     lines = [f"# Run {s['run']}", "", f"{s['frames']} motion loops, {s['duration_s'] or 0:.2f} s; falls: {s['falls']}; "
              f"mode switches: {s['mode_switches']} ({s.get('false_mode_switches')} false of {s.get('assessed')} assessed).", "",
              "| phase | frames | WBF mean | WBF min | LLF mean | LLF min |", "|---|---|---|---|---|---|"]
-    for label, sim in (("robot", s["similarity"]), ("mapping only", s.get("similarity_targets"))):
+    for label, sim in (("robot", s["similarity"]), ("mapping only", s.get("similarity_targets")),
+                       ("mapping at the NAO's joint speeds", s.get("similarity_at_joint_speeds"))):
         for p in ("D", "S", "W", "all") if sim else ():
             r = sim[p]
             cells = [r[k] for k in ("wbf_mean", "wbf_min", "llf_mean", "llf_min")]
@@ -68,8 +69,9 @@ def _report_md(summary: dict, table_md: str, figures: dict[str, Path]) -> str:
 def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings | None = None) -> Report:
     """Read ``log_path`` (a run's MCAP) and write the run folder ``out`` (created if needed).
 
-    Files: summary.json, report.md, similarity.csv, similarity_targets.csv (when the log has reports
-    against the targets), joints.csv, modes.csv, com_margin.csv, falls.csv, latency.csv, gaps.csv,
+    Files: summary.json, report.md, similarity.csv, similarity_targets.csv and
+    similarity_joint_speeds.csv (when the log has targets: the mapping alone, and as the NAO's
+    joint speeds let it be followed), joints.csv, modes.csv, com_margin.csv, falls.csv, latency.csv, gaps.csv,
     joint_errors.csv, joint_errors.md, the figures (figures.FIGURES) and, if asked, video.mp4.
 
     Raises:
@@ -81,6 +83,7 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
     run = load_run(log_path)
     tl = timeline(run, settings.max_switch_s)
     sim, sim_t = frame_similarity(run, tl, "state"), frame_similarity(run, tl, "targets")
+    sim_v = speed_limited_similarity(run, tl)
     human, robot = joint_trajectories(run, tl)
     margins = margin_table(run)
     fall_rows = fall_events(run, tl)
@@ -101,10 +104,12 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
     }
     if sim_t.source != "none":
         files["similarity_targets.csv"] = write_csv(out / "similarity_targets.csv", similarity_table(tl, sim_t))
+    if sim_v.source != "none":
+        files["similarity_joint_speeds.csv"] = write_csv(out / "similarity_joint_speeds.csv", similarity_table(tl, sim_v))
     table_md = error_markdown(errors)
     (out / "joint_errors.md").write_text(table_md)
     files["joint_errors.md"] = out / "joint_errors.md"
-    summary = build_summary(run, tl, sim, sim_t, margins.get("margin_m", np.zeros(0)), fall_rows, latency, gaps, errors)
+    summary = build_summary(run, tl, sim, sim_t, margins.get("margin_m", np.zeros(0)), fall_rows, latency, gaps, errors, sim_v)
     figures = write_figures(out, tl, human, robot, sim, margins) if settings.figures and len(tl) else {}
     files |= {p.name: p for p in figures.values()}
     if settings.video:

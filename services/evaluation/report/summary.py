@@ -92,7 +92,8 @@ def margin_by_phase(run: RunLog, tl: Timeline, margins: np.ndarray) -> dict:
 
 
 def build_summary(run: RunLog, tl: Timeline, sim: FrameSimilarity, sim_targets: FrameSimilarity, margins: np.ndarray,
-                  fall_rows: list[Fall], latency: list[HopLatency], gaps: list[Gaps], errors: list[JointError]) -> dict:
+                  fall_rows: list[Fall], latency: list[HopLatency], gaps: list[Gaps], errors: list[JointError],
+                  sim_speeds: FrameSimilarity | None = None) -> dict:
     """summary.json's content (see the package docstring for the keys)."""
     changes, kinds = mode_switches(run)
     by_phase = similarity_by_phase(tl, sim)
@@ -108,6 +109,7 @@ def build_summary(run: RunLog, tl: Timeline, sim: FrameSimilarity, sim_targets: 
         "llf_mean": {p: by_phase[p]["llf_mean"] for p in PHASES},
         "similarity": by_phase,
         "similarity_targets": similarity_by_phase(tl, sim_targets) if sim_targets.source != "none" else None,
+        "similarity_at_joint_speeds": similarity_by_phase(tl, sim_speeds) if sim_speeds is not None and sim_speeds.source != "none" else None,
         "mode_switches": len(changes),
         "mode_switch_kinds": kinds,
         **false_switches(run, tl, changes),

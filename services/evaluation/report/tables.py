@@ -17,6 +17,7 @@ from services.evaluation.report.align import Timeline
 from services.evaluation.report.load import RunLog
 from services.evaluation.report.margin import Fall, com_margins, falls
 from services.evaluation.similarity import LINKS, align_lower_torso, similarity
+from services.evaluation.speed_limit import follow
 from shared.robots.nao import NAO_JOINTS
 
 Columns = dict[str, np.ndarray]
@@ -52,10 +53,34 @@ def _from_reports(run: RunLog, tl: Timeline, against: str) -> FrameSimilarity | 
     return FrameSimilarity(pick(sim.wbf), pick(sim.llf), pick(sim.wbf_links), pick(sim.llf_links), "reports")
 
 
-def _computed(run: RunLog, tl: Timeline, against: str = "state") -> FrameSimilarity:
+def speed_limited_similarity(run: RunLog, tl: Timeline) -> FrameSimilarity:
+    """The mapping as a NAO with only its vendor joint-speed limits could follow it in real time
+    (``speed_limit.follow`` from the robot's first logged state, the frames in capture order and
+    timed by their capture stamps), judged as the mapping alone is (the person's lower-torso orientation)."""
+    from shared.robots.nao import joint_limits, stand_pose, velocity_limits  # noqa: PLC0415 - reads the model
+
+    tg, st = run["nao/targets"], run["nao/state"]
+    n = len(tl)
+    if not len(tg):
+        return FrameSimilarity(np.full(n, np.nan), np.full(n, np.nan), np.full((n, 10), np.nan), np.full((n, 10), np.nan), "none")
+    h = tg.headers
+    times = np.where(np.isfinite(h.origin_s), h.origin_s, h.stamp_s)
+    order = np.argsort(times, kind="stable")  # in capture order: a late message is still its frame's answer
+    start = np.array([stand_pose()[j] for j in NAO_JOINTS])
+    if len(st):
+        start = np.where(np.isfinite(st.positions[0]), st.positions[0], start)
+    lim, vmax = joint_limits(), velocity_limits()
+    followed = np.empty_like(tg.positions)
+    followed[order] = follow(times[order], tg.positions[order], np.array([vmax[j] for j in NAO_JOINTS]), start,
+                             np.array([lim[j][0] for j in NAO_JOINTS]), np.array([lim[j][1] for j in NAO_JOINTS]))
+    return _computed(run, tl, "targets", followed)
+
+
+def _computed(run: RunLog, tl: Timeline, against: str = "state", positions: np.ndarray | None = None) -> FrameSimilarity:
     """Seed 2 eqs. 37-41 on the logged skeleton and the aligned robot pose (no report in the log): the
     state (joints and torso orientation) or, for "targets", the mapped targets with the person's lower-torso
-    orientation (mapping only, ``similarity.align_lower_torso``)."""
+    orientation (mapping only, ``similarity.align_lower_torso``); ``positions`` (one row per target
+    message) replaces the targets' angles."""
     from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: PLC0415 - needs a model
 
     n = len(tl)
@@ -70,7 +95,7 @@ def _computed(run: RunLog, tl: Timeline, against: str = "state") -> FrameSimilar
         i, r = lookup.get(int(tl.frame_index[t]), -1), rows[t]
         if i < 0 or r < 0:
             continue
-        q = robot_track.positions[r]
+        q = robot_track.positions[r] if positions is None else positions[r]
         angles = {name: float(q[j]) for name, j in _J.items() if np.isfinite(q[j])}
         quat = robot_track.base_quat[r] if against == "state" else np.full(4, np.nan)
         pts = robot.pose(angles, base_wxyz=quat if np.all(np.isfinite(quat)) else None)
