@@ -1,13 +1,15 @@
 """The mapped targets as a robot with only joint-speed limits could follow them in real time.
 
 The mapping alone (``similarity.align_lower_torso``) judges each frame's joint angles as if the
-robot reached them at once. A real NAO's joints have vendor maximum speeds (``nao.velocity_limits``,
-5.6-12.1 rad/s), and a person's arm in the DeepMimic dance_a clip moves its ShoulderPitch by up to
-0.8 rad in one 30 Hz frame (24 rad/s). ``follow`` moves each joint toward the latest target as fast
-as its limit allows, with no balance, no servo lag and no look-ahead (imitation in real time cannot
-see the next frame), so the similarity of its angles is what any controller of that robot could
-show of the mapping: a ceiling for the robot's own figures, below the mapping-only one wherever
-the person moves faster than the joints.
+robot reached them at once. A real NAO's joints have vendor maximum speeds (``nao.velocity_limits``:
+4.2 rad/s at the hip rolls, 8.3 at the shoulder pitches, 24.6 at the wrists), and a person's arm in
+the DeepMimic dance_a clip moves its ShoulderPitch target by up to 0.8 rad in one 30 Hz frame
+(24 rad/s). ``follow`` moves each joint toward the latest target as fast as its limit allows, with
+no balance, no servo lag and no look-ahead (imitation in real time cannot see the next frame), so
+the similarity of its angles is what a controller of that robot could show of the mapping: below
+the mapping-only figure wherever the person moves faster than the joints, and the robot's own
+figure's ceiling but for the torso and head links, which the robot is judged on at its measured
+tilt rather than the person's.
 
 The answer to frame k is the follower's state when frame k + 1 arrives, the evaluation's rule for
 the robot (its state just before the next frame). Written here because it is a few lines of
