@@ -242,7 +242,7 @@ def _line(name: str, s: dict) -> str:
     lat = s["latency_ms"]["capture_to_command"]
     return (f"{name:>10}: falls {s['falls']}, WBF D/S {f(s['wbf_mean']['D'])}/{f(s['wbf_mean']['S'])}, "
             f"LLF D/S {f(s['llf_mean']['D'])}/{f(s['llf_mean']['S'])}, switches {s['mode_switches']} "
-            f"(false {s.get('false_mode_switches')}), capture->command p50/p99 {f(lat['p50'])}/{f(lat['p99'])} ms")
+            f"(false {_or_dash(s.get('false_mode_switches'))}), capture->command p50/p99 {f(lat['p50'])}/{f(lat['p99'])} ms")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -302,6 +302,11 @@ def run(args: argparse.Namespace) -> int:
             supervisor.stop()
 
 
+def _or_dash(value) -> str:
+    """A count, or "–" where there is none (false switches of a recording without foot contacts)."""
+    return "–" if value is None else str(value)
+
+
 def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace) -> None:
     out.mkdir(parents=True, exist_ok=True)
     batch = {"bypass": args.bypass, "clips": summaries, "noise": args.noise or any(
@@ -312,5 +317,5 @@ def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace
         cells = [s["wbf_mean"]["D"], s["wbf_mean"]["S"], s["llf_mean"]["D"], s["llf_mean"]["S"]]
         p99 = s["latency_ms"]["capture_to_command"]["p99"]
         lines.append(f"| {name} | {s['falls']} | " + " | ".join("–" if c is None else f"{c:.3f}" for c in cells)
-                     + f" | {s['mode_switches']} ({s.get('false_mode_switches')}) | {'–' if p99 is None else f'{p99:.2f}'} |")
+                     + f" | {s['mode_switches']} ({_or_dash(s.get('false_mode_switches'))}) | {'–' if p99 is None else f'{p99:.2f}'} |")
     (out / "batch.md").write_text("\n".join(lines) + "\n")

@@ -77,3 +77,17 @@ def test_clips_with_the_same_name_get_folders_of_their_own() -> None:
     clips = ["/a/walk.bvh", "/b/walk.bvh", "walk-2", "deepmimic:walk", "kick"]
     assert clip_folders(clips) == ["walk", "walk-2", "walk-2-2", "walk-3", "kick"]
     assert clip_folders(["kick", "punch"]) == ["kick", "punch"]
+
+
+def test_a_clip_without_foot_contacts_shows_no_false_switch_count(tmp_path) -> None:
+    import argparse
+
+    from shared.cli.imitate import _line, _write_batch
+
+    s = {"falls": 0, "wbf_mean": {"D": 0.9, "S": None}, "llf_mean": {"D": 0.95, "S": None}, "mode_switches": 2,
+         "false_mode_switches": None, "latency_ms": {"capture_to_command": {"p50": 4.0, "p99": 7.5}}}
+    assert "switches 2 (false –)" in _line("kick", s)
+    _write_batch(tmp_path, {"kick": s, "walk": {**s, "false_mode_switches": 0}},
+                 argparse.Namespace(bypass=False, noise=False, noise_jitter_m=None, noise_leap_rate=None, noise_dropout_rate=None))
+    md = (tmp_path / "batch.md").read_text()
+    assert "| kick | 0 | 0.900 | – | 0.950 | – | 2 (–) | 7.50 |" in md and "| 2 (0) |" in md and "None" not in md

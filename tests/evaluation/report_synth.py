@@ -89,7 +89,8 @@ def human_angles(i: int) -> np.ndarray:
 
 
 def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity: bool = True) -> Truth:
-    """Write the scripted run to ``path``; human_contacts "scripted" (left foot up 105-197) or "always_down"."""
+    """Write the scripted run to ``path``; human_contacts "scripted" (left foot up 105-197), "always_down" or
+    "none" (a recording without FSR contacts: no capture/contacts topic)."""
     truth = Truth()
     clip = read_recording("deepmimic:walk")
     kin = NaoKinematics()
@@ -119,9 +120,10 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
                 header=_header(SkeletonFrame.SCHEMA, i, origin, origin, "capture-replay/0"), body_id=1, frame_index=i,
                 positions_camera=tuple(pts.ravel().tolist()), tracking=("tracked",) * 25))
             lifted = human_contacts == "scripted" and 105 <= i < 198
-            w.write("capture/contacts", FootContacts(
-                header=_header(FootContacts.SCHEMA, i, origin, origin, "capture-replay/0"), frame_index=i,
-                left=not lifted, right=True))
+            if human_contacts != "none":
+                w.write("capture/contacts", FootContacts(
+                    header=_header(FootContacts.SCHEMA, i, origin, origin, "capture-replay/0"), frame_index=i,
+                    left=not lifted, right=True))
             mode = scripted_mode(i)
             previous = scripted_mode(i - 1) if i else "double"
             if i == 0 or mode != previous or i % 30 == 0:

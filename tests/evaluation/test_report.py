@@ -157,6 +157,15 @@ def test_a_switch_the_persons_feet_do_not_back_up_is_false(tmp_path):
     assert abs(mapped["all"]["wbf_mean"] - s["similarity"]["all"]["wbf_mean"]) < 0.05
 
 
+def test_without_the_persons_foot_contacts_no_switch_is_judged_and_the_report_says_so(tmp_path):
+    synth.synth_run(tmp_path / "run.mcap", human_contacts="none", similarity=False)
+    report = write_report(tmp_path / "run.mcap", tmp_path / "out")
+    s = report.summary
+    assert s["mode_switches"] == 4 and s["false_mode_switches"] is None and s["assessed"] == 0
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "mode switches: 4 (none assessed: the log has no foot contacts of the person)." in md and "None" not in md
+
+
 def test_the_comparison_table_lines_up_two_runs(run):
     _, report, _ = run
     other = {**report.summary, "falls": report.summary["falls"] + 2, "run": "bypass.mcap"}

@@ -49,7 +49,9 @@ class Report:
 def _report_md(summary: dict, table_md: str, figures: dict[str, Path]) -> str:
     s = summary
     lines = [f"# Run {s['run']}", "", f"{s['frames']} motion loops, {s['duration_s'] or 0:.2f} s; falls: {s['falls']}; "
-             f"mode switches: {s['mode_switches']} ({s.get('false_mode_switches')} false of {s.get('assessed')} assessed).", "",
+             f"mode switches: {s['mode_switches']} " + (f"({s['false_mode_switches']} false of {s.get('assessed')} assessed)."
+                                                         if s.get("false_mode_switches") is not None else
+                                                         "(none assessed: the log has no foot contacts of the person)."), "",
              "| phase | frames | WBF mean | WBF min | LLF mean | LLF min |", "|---|---|---|---|---|---|"]
     for label, sim in (("robot", s["similarity"]), ("mapping only", s.get("similarity_targets")),
                        ("mapping at the NAO's joint speeds", s.get("similarity_at_joint_speeds"))):
