@@ -45,6 +45,7 @@ from shared.bus import Node, open_session, zenoh_config  # noqa: E402
 from shared.contract import Contract, Port  # noqa: E402
 from shared.messages import SkeletonFrame  # noqa: E402
 from shared.realtime import permitted, set_realtime  # noqa: E402
+from shared.lifeline import child_env  # noqa: E402
 from shared.router import REALTIME_PRIORITY, wait_for_endpoint  # noqa: E402
 from shared.settings import ServiceSettings  # noqa: E402
 
@@ -158,7 +159,8 @@ def private_router(priority: int) -> Iterator[str]:
         s.bind(("127.0.0.1", 0))
         endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
     router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint,
-                               "--realtime-priority", str(priority)], cwd=ROOT, stderr=subprocess.DEVNULL)
+                               "--realtime-priority", str(priority)], cwd=ROOT, stderr=subprocess.DEVNULL,
+                              env=child_env())  # a killed bench leaves no SCHED_FIFO router behind
     try:
         wait_for_endpoint(endpoint, 15)
         yield endpoint

@@ -37,6 +37,7 @@ from services.simulation.physics import Simulator
 from shared import codec
 from shared.bus import zenoh_config
 from shared.messages import RobotState
+from shared.lifeline import child_env
 from shared.router import wait_for_endpoint
 from benchutil import pin_to_one_core  # noqa: E402
 
@@ -120,7 +121,7 @@ def bus_rate(robot: str, pacing: str, seconds: float, cpu: int | None) -> dict[s
     """Run the service (pinned to ``cpu``) behind a router; count the states this process receives."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint], cwd=ROOT,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=child_env())
     pin = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
     service = None
     try:
@@ -130,7 +131,7 @@ def bus_rate(robot: str, pacing: str, seconds: float, cpu: int | None) -> dict[s
             sub = session.declare_subscriber(f"mimic/{robot}/state", lambda s: received.append((time.perf_counter(), s.payload.to_bytes())))
             service = subprocess.Popen(
                 [sys.executable, "-m", "services.simulation", "--router", endpoint, "--robot", robot, "--pacing", pacing,
-                 "--log-level", "warning"], cwd=ROOT, preexec_fn=pin)
+                 "--log-level", "warning"], cwd=ROOT, preexec_fn=pin, env=child_env())
             deadline = time.monotonic() + 60
             while not received and time.monotonic() < deadline:
                 time.sleep(0.05)

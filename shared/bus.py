@@ -33,6 +33,7 @@ from shared import codec
 from shared.contract import Contract, Port
 from shared.errors import DecodeError, MimicError
 from shared.keys import Keys
+from shared.lifeline import wait_interruptibly
 from shared.messages import Health, Message
 from shared.settings import ServiceSettings
 
@@ -364,8 +365,10 @@ class Node:
         self._stop.set()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Block until stopped (signal or stop()); returns True if stopped."""
-        return self._stop.wait(timeout)
+        """Block until stopped (signal or stop()); returns True if stopped. In slices
+        (``lifeline.wait_interruptibly``): waiting whole, a service whose SIGTERM the kernel gave to one
+        of zenoh's threads sometimes never stopped (1 time in 6 when its router went down with it)."""
+        return wait_interruptibly(self._stop, timeout)
 
     def handle_signals(self) -> None:
         """SIGINT/SIGTERM stop the node cleanly (main thread only)."""

@@ -1,4 +1,7 @@
-"""Supervises the embedded router and the services as child processes: restart with backoff, clean stop."""
+"""Supervises the embedded router and the services as child processes: restart with backoff, clean stop.
+
+Children are started from the thread that calls ``start``/``poll`` (``run``: the caller's), which
+must outlive them: each child asks to be stopped when that thread ends (shared.lifeline)."""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from shared.lifeline import child_env
 from shared.router import wait_for_endpoint
 from shared.stack import Launch
 
@@ -51,7 +55,7 @@ class Supervisor:
         self.children.append(Child(launch.name, launch.command(self.python)))
 
     def _spawn(self, child: Child) -> None:
-        child.proc = subprocess.Popen(child.command, env=self.env, start_new_session=True)
+        child.proc = subprocess.Popen(child.command, env=child_env(self.env), start_new_session=True)
         child.started = time.monotonic()
         log.info("started %s (pid %d)", child.name, child.proc.pid)
 
@@ -82,8 +86,9 @@ class Supervisor:
             log.warning("%s exited with %s; restarting in %.0f s (restart %d)", child.name, code, delay, child.restarts)
 
     def run(self) -> None:
-        """Start everything and supervise until SIGINT/SIGTERM."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        """Start everything and supervise until SIGINT/SIGTERM/SIGHUP (a closed terminal, a dropped ssh
+        session). Killed outright, the children stop by themselves (shared.lifeline)."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, lambda *_: self._stop.set())
         self.start()
         log.info("stack up on %s (root %r): %s", self.endpoint, self.root, ", ".join(c.name for c in self.children))

@@ -17,6 +17,7 @@ import time
 
 import zenoh
 
+from shared.lifeline import die_with_parent, wait_interruptibly
 from shared.realtime import set_realtime
 
 log = logging.getLogger("mimic.router")
@@ -75,10 +76,11 @@ def main(argv: list[str] | None = None) -> None:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    die_with_parent()  # started by mimic up / a bench: stop when it ends, however it ends
     with zenoh.open(router_config(listen, args.connect)):
         log.info("zenoh router listening on %s%s (%s %d)", ", ".join(listen), f", connected to {args.connect}" if args.connect else "",
                  scheduling["policy"], scheduling["priority"])
-        stop.wait()
+        wait_interruptibly(stop)  # a signal given to one of zenoh's threads still stops it
     log.info("router stopped")
 
 

@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 from shared.bus import Node, open_session
 from shared.contract import Contract
+from shared.lifeline import die_with_parent
 from shared.realtime import set_realtime
 from shared.settings import ServiceSettings
 
@@ -26,6 +27,8 @@ def service_node(contract: Contract, settings: ServiceSettings, *, signals: bool
     collector (``Node.ready``).
     """
     configure_logging(contract.name, settings.log_level)
+    if signals:  # started by mimic up: stop when it ends, however it ends, also while still connecting
+        die_with_parent()
     scheduling = set_realtime(settings.realtime_priority, contract.name)
     with open_session(settings) as session:
         node = Node(session, contract, settings)

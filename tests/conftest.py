@@ -15,6 +15,7 @@ import pytest
 import zenoh
 
 from shared.bus import zenoh_config
+from shared.lifeline import child_env
 from shared.router import wait_for_endpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,7 +31,8 @@ def free_port() -> int:
 def router() -> Iterator[str]:
     """Endpoint of an embedded zenoh router running as its own process for the whole session."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint], cwd=ROOT)
+    proc = subprocess.Popen([sys.executable, "-m", "shared.router", "--listen", endpoint], cwd=ROOT,
+                            env=child_env())  # a killed test run leaves no router behind
     try:
         wait_for_endpoint(endpoint, 15)
         yield endpoint

@@ -66,3 +66,61 @@ def test_the_stack_names_each_service_once_and_each_module_exists():
     assert len(names) == len(set(names))
     for s in STACK:
         assert importlib.util.find_spec(s.module + ".__main__") is not None, s.module
+
+
+def _gone(pid: int) -> bool:
+    """No such process, or a zombie nobody has reaped yet (its parent was killed)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for stat in os.listdir("/proc"):
+        if stat.isdigit():
+            try:
+                with open(f"/proc/{stat}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.add(int(stat))
+            except (FileNotFoundError, ProcessLookupError):
+                pass
+    return out
+
+
+def _port_closed(endpoint: str) -> bool:
+    import socket
+
+    host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex((host, int(port))) != 0
+
+
+def test_a_killed_launcher_takes_its_children_with_it_and_a_hangup_stops_it_cleanly():
+    """SIGKILL leaves `mimic up` no chance to stop its children: they stop by themselves (shared.lifeline),
+    the router's port closes; SIGHUP (a closed terminal) stops the stack as Ctrl-C does."""
+    for how in (signal.SIGKILL, signal.SIGHUP):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        up = subprocess.Popen([sys.executable, "-m", "shared.cli", "up", "--router", endpoint, "--host", "control"], cwd=ROOT)
+        try:
+            wait_for_endpoint(endpoint, 15)
+            expected = {s.name for s in launches("control")}
+            with zenoh.open(zenoh_config(endpoint)) as session:
+                tokens = _wait_tokens(session, lambda t: {k.split("/")[2] for k in t} >= expected, 60)
+            assert {k.split("/")[2] for k in tokens} >= expected, tokens
+            pids = _children(up.pid)
+            assert len(pids) == len(expected) + 1, pids  # the router and every service
+            up.send_signal(how)
+            code = up.wait(30)
+            assert code == (-signal.SIGKILL if how == signal.SIGKILL else 0), code
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline and not (all(_gone(p) for p in pids) and _port_closed(endpoint)):
+                time.sleep(0.2)
+            assert all(_gone(p) for p in pids), [p for p in pids if not _gone(p)]
+            assert _port_closed(endpoint), f"the router on {endpoint} outlived the launcher"
+        finally:
+            if up.poll() is None:
+                up.kill()
