@@ -124,3 +124,30 @@ def test_a_killed_launcher_takes_its_children_with_it_and_a_hangup_stops_it_clea
         finally:
             if up.poll() is None:
                 up.kill()
+
+
+_SIGNAL_TO_A_THREAD = """
+import signal, sys, threading, time
+from shared.lifeline import wait_interruptibly
+stop = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
+sleeper = threading.Thread(target=time.sleep, args=(5,), daemon=True)
+sleeper.start()
+threading.Timer(0.3, signal.pthread_kill, (sleeper.ident, signal.SIGTERM)).start()
+t0 = time.monotonic()
+got = wait_interruptibly(stop, 3.0) if sys.argv[1] == "sliced" else stop.wait(1.5)
+print(got, round(time.monotonic() - t0, 2))
+"""
+
+
+def test_a_sigterm_the_kernel_hands_to_another_thread_still_stops_the_waiting_main_thread():
+    """What zenoh's threads make happen: the signal lands on a thread that is not the main one. A main
+    thread asleep on an event never runs the handler; waiting in slices, it does within 0.2 s."""
+    out = {}
+    for how in ("sliced", "whole"):
+        proc = subprocess.run([sys.executable, "-c", _SIGNAL_TO_A_THREAD, how], cwd=ROOT, capture_output=True, text=True, timeout=30)
+        assert proc.returncode == 0, proc.stderr
+        got, took = proc.stdout.split()
+        out[how] = (got == "True", float(took))
+    assert out["sliced"][0] and out["sliced"][1] < 1.0, out
+    assert not out["whole"][0], out  # slept its whole 1.5 s with the handler pending
