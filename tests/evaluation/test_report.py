@@ -206,3 +206,16 @@ def test_the_mapping_at_the_naos_joint_speeds_is_the_mapping_where_the_joints_ke
     s = write_report(tmp_path / "run.mcap", tmp_path / "out2").summary
     assert abs(s["similarity_at_joint_speeds"]["all"]["wbf_mean"] - mapped["all"]["wbf_mean"]) > 0.01
     assert "mapping at the NAO's joint speeds" in (tmp_path / "out2" / "report.md").read_text()
+
+
+def test_fig13_draws_the_mapping_at_the_naos_joint_speeds_when_given(run, tmp_path):
+    from services.evaluation.report.align import timeline
+    from services.evaluation.report.figures import similarity_figure
+    from services.evaluation.report.load import load_run
+
+    _, _, out = run
+    tl = timeline(load_run(out.parent / "run.mcap"), 2.0)
+    wbf, llf = np.full(len(tl), 0.95), np.full(len(tl), 0.97)
+    plain = imread(similarity_figure(tmp_path / "plain.png", tl, wbf, llf, "t"))
+    drawn = imread(similarity_figure(tmp_path / "ceiling.png", tl, wbf, llf, "t", (wbf - 0.1, llf - 0.1)))
+    assert plain.shape == drawn.shape and np.abs(plain - drawn).max() > 0.1  # the dashed pair and its legend

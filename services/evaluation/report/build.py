@@ -112,7 +112,7 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
     (out / "joint_errors.md").write_text(table_md)
     files["joint_errors.md"] = out / "joint_errors.md"
     summary = build_summary(run, tl, sim, sim_t, margins.get("margin_m", np.zeros(0)), fall_rows, latency, gaps, errors, sim_v)
-    figures = write_figures(out, tl, human, robot, sim, margins) if settings.figures and len(tl) else {}
+    figures = write_figures(out, tl, human, robot, sim, margins, sim_v) if settings.figures and len(tl) else {}
     files |= {p.name: p for p in figures.values()}
     if settings.video:
         from services.evaluation.report.video import write_video  # noqa: PLC0415 - needs an OpenGL context

@@ -79,14 +79,21 @@ def joints_figure(path: Path, tl: Timeline, human: np.ndarray, robot: np.ndarray
     return path
 
 
-def similarity_figure(path: Path, tl: Timeline, wbf: np.ndarray, llf: np.ndarray, title: str) -> Path:
-    """Fig. 13-15 style: a WBF and an LLF trajectory over the motion loops."""
+def similarity_figure(path: Path, tl: Timeline, wbf: np.ndarray, llf: np.ndarray, title: str,
+                      ceiling: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
+    """Fig. 13-15 style: a WBF and an LLF trajectory over the motion loops; ``ceiling`` (WBF, LLF of the
+    mapping at the NAO's joint speeds) dashed beside them."""
     x = _loops(tl)
     fig, ax = plt.subplots(figsize=(9, 3.8))
     _shade(ax, tl, x)
     ax.plot(x, wbf, color="tab:blue", lw=1.2, label="WBF")
     ax.plot(x, llf, color="tab:red", lw=1.2, label="LLF")
-    finite = np.concatenate([wbf[np.isfinite(wbf)], llf[np.isfinite(llf)]])
+    series = [wbf, llf]
+    if ceiling is not None:
+        ax.plot(x, ceiling[0], color="tab:blue", lw=0.9, ls="--", alpha=0.7, label="WBF, mapping at the NAO's joint speeds")
+        ax.plot(x, ceiling[1], color="tab:red", lw=0.9, ls="--", alpha=0.7, label="LLF, mapping at the NAO's joint speeds")
+        series += list(ceiling)
+    finite = np.concatenate([v[np.isfinite(v)] for v in series])
     lo = float(finite.min()) if finite.size else 0.0
     ax.set_ylim(max(-1.0, min(0.9, lo - 0.02)), 1.005)
     ax.set_xlabel("motion loop")
@@ -125,8 +132,9 @@ def lifted_side(tl: Timeline) -> str:
 
 
 def write_figures(out: Path, tl: Timeline, human: np.ndarray, robot: np.ndarray, sim: FrameSimilarity,
-                  margin_cols: dict[str, np.ndarray]) -> dict[str, Path]:
-    """All figures into ``out``; returns {figure key: path} (keys of FIGURES)."""
+                  margin_cols: dict[str, np.ndarray], ceiling: FrameSimilarity | None = None) -> dict[str, Path]:
+    """All figures into ``out``; returns {figure key: path} (keys of FIGURES). ``ceiling``: the mapping
+    at the NAO's joint speeds, drawn dashed in Fig. 13."""
     out = Path(out)
     side = lifted_side(tl)
     thigh, tibia = LINKS.index(f"thigh_{side}"), LINKS.index(f"tibia_{side}")
@@ -134,7 +142,8 @@ def write_figures(out: Path, tl: Timeline, human: np.ndarray, robot: np.ndarray,
         "fig11": joints_figure(out / FIGURES["fig11"], tl, human, robot, "L", 11),
         "fig12": joints_figure(out / FIGURES["fig12"], tl, human, robot, "R", 12),
         "fig13": similarity_figure(out / FIGURES["fig13"], tl, sim.wbf, sim.llf,
-                                   "Figure 13. Similarity index trajectories (WBF, LLF)"),
+                                   "Figure 13. Similarity index trajectories (WBF, LLF)",
+                                   (ceiling.wbf, ceiling.llf) if ceiling is not None and ceiling.source != "none" else None),
         "fig14": similarity_figure(out / FIGURES["fig14"], tl, sim.wbf_links[:, thigh], sim.llf_links[:, thigh],
                                    f"Figure 14. {side.capitalize()}-thigh similarity index trajectories"),
         "fig15": similarity_figure(out / FIGURES["fig15"], tl, sim.wbf_links[:, tibia], sim.llf_links[:, tibia],
