@@ -15,12 +15,23 @@ import time
 from dataclasses import dataclass, field
 
 from shared.lifeline import child_env
-from shared.router import wait_for_endpoint
+from shared.errors import MimicError
+from shared.router import endpoint_in_use, wait_for_endpoint
 from shared.stack import Launch
 
 log = logging.getLogger("mimic.up")
 BACKOFF_S = (1.0, 2.0, 4.0, 8.0, 16.0, 30.0)
 STABLE_AFTER_S = 30.0
+
+
+class EndpointInUse(MimicError):
+    """The router's endpoint is taken already."""
+
+    def __init__(self, endpoint: str) -> None:
+        super().__init__(f"{endpoint} is in use already (another `mimic up`? `mimic status --router {endpoint}` "
+                         "lists what runs there); give this stack its own with --router tcp/127.0.0.1:<port>, or "
+                         "add services to the running one with --no-router --only <names>")
+        self.endpoint = endpoint
 
 
 @dataclass
@@ -60,6 +71,14 @@ class Supervisor:
         log.info("started %s (pid %d)", child.name, child.proc.pid)
 
     def start(self) -> None:
+        """Start every child, the router first (then wait for its port).
+
+        Raises:
+            EndpointInUse: this supervisor's router would listen where something already does (a
+                second ``mimic up``: its services would join the first stack's, two of each).
+        """
+        if any(c.name == "router" for c in self.children) and endpoint_in_use(self.endpoint):
+            raise EndpointInUse(self.endpoint)
         for child in self.children:
             self._spawn(child)
             if child.name == "router":

@@ -61,6 +61,16 @@ def wait_for_endpoint(endpoint: str, timeout_s: float = 10.0) -> None:
             time.sleep(0.05)
 
 
+def endpoint_in_use(endpoint: str) -> bool:
+    """Something accepts TCP connections at ``endpoint`` already (another router, another program)."""
+    host, port = tcp_address(endpoint)
+    try:
+        with socket.create_connection((host, port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m shared.router", description=__doc__.splitlines()[0])
     parser.add_argument("--listen", action="append", help=f"endpoint to listen on (default {DEFAULT_ENDPOINT})")
@@ -77,7 +87,12 @@ def main(argv: list[str] | None = None) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     die_with_parent()  # started by mimic up / a bench: stop when it ends, however it ends
-    with zenoh.open(router_config(listen, args.connect)):
+    try:
+        session = zenoh.open(router_config(listen, args.connect))
+    except zenoh.ZError as exc:  # the port taken, an address not here: say which, not a traceback
+        log.error("cannot listen on %s: %s", ", ".join(listen), str(exc).split(" at /", 1)[0])
+        raise SystemExit(1) from None
+    with session:
         log.info("zenoh router listening on %s%s (%s %d)", ", ".join(listen), f", connected to {args.connect}" if args.connect else "",
                  scheduling["policy"], scheduling["priority"])
         wait_interruptibly(stop)  # a signal given to one of zenoh's threads still stops it

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from shared.launcher import Supervisor
+from shared.launcher import EndpointInUse, Supervisor
 from shared.stack import launches
 
 
@@ -27,5 +27,9 @@ def run(args: argparse.Namespace) -> int:
         supervisor.add_router(args.connect)
     for launch in selected:
         supervisor.add(launch)
-    supervisor.run()
+    try:
+        supervisor.run()
+    except EndpointInUse as exc:
+        print(f"mimic up: {exc}")
+        return 2
     return 0

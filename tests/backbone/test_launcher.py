@@ -151,3 +151,23 @@ def test_a_sigterm_the_kernel_hands_to_another_thread_still_stops_the_waiting_ma
         out[how] = (got == "True", float(took))
     assert out["sliced"][0] and out["sliced"][1] < 1.0, out
     assert not out["whole"][0], out  # slept its whole 1.5 s with the handler pending
+
+
+def test_a_second_stack_on_a_taken_port_is_refused_before_anything_starts():
+    """Its router could not listen, and its services would join whatever runs there: two balance
+    controllers commanding one robot. So `mimic up` refuses, and a router alone says why it cannot."""
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        up = subprocess.run([sys.executable, "-m", "shared.cli", "up", "--router", endpoint, "--host", "control"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=60)
+        assert up.returncode == 2, up.stdout + up.stderr
+        assert f"{endpoint} is in use already" in up.stdout and "--no-router" in up.stdout
+        assert "started" not in up.stderr  # no child was spawned
+        router = subprocess.run([sys.executable, "-m", "shared.router", "--listen", endpoint, "--realtime-priority", "0"],
+                                cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert router.returncode == 1 and f"cannot listen on {endpoint}" in router.stderr, router.stderr
+        assert "Traceback" not in router.stderr
