@@ -7,6 +7,7 @@ import logging
 import sys
 
 from shared.cli import imitate, reach, record, replay, status, train, up
+from shared.errors import MimicError
 from shared.router import DEFAULT_ENDPOINT
 
 COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "train": train, "reach": reach, "imitate": imitate}
@@ -31,7 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s mimic %(levelname)s %(message)s")
-    return int(args.run(args) or 0)
+    try:
+        return int(args.run(args) or 0)
+    except MimicError as exc:  # a reason for the user, not a traceback (no router, no service, a refusal)
+        print(f"mimic {args.command}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -16,8 +16,21 @@ class NoService(MimicError):
     """No instance of a service answered a request."""
 
 
+class NoRouter(MimicError):
+    """No zenoh router at the endpoint a command was given."""
+
+
 def open_client(router: str) -> zenoh.Session:
-    return zenoh.open(zenoh_config(router))
+    """A client session on ``router``.
+
+    Raises:
+        NoRouter: nothing answers there (the stack is not up, or listens elsewhere).
+    """
+    try:
+        return zenoh.open(zenoh_config(router))
+    except zenoh.ZError as exc:
+        raise NoRouter(f"no zenoh router at {router} ({str(exc).split(' at /', 1)[0].strip()}); is the stack running "
+                       "(`mimic up`), or does it listen elsewhere (--router)?") from None
 
 
 def request(session: zenoh.Session, keys: Keys, service: str, verb: str, body: dict[str, Any], timeout_s: float = 5.0) -> Any:

@@ -171,3 +171,12 @@ def test_a_second_stack_on_a_taken_port_is_refused_before_anything_starts():
                                 cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert router.returncode == 1 and f"cannot listen on {endpoint}" in router.stderr, router.stderr
         assert "Traceback" not in router.stderr
+
+
+def test_a_command_with_no_router_to_talk_to_says_so_without_a_traceback():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    for cmd in (["status"], ["record", "/tmp/never.mcap", "--duration", "1"]):
+        proc = subprocess.run([sys.executable, "-m", "shared.cli", *cmd, "--router", endpoint], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 1, proc.stdout + proc.stderr
+        assert f"mimic {cmd[0]}: no zenoh router at {endpoint}" in proc.stderr and "Traceback" not in proc.stderr
