@@ -367,7 +367,7 @@ class Node:
     def wait(self, timeout: float | None = None) -> bool:
         """Block until stopped (signal or stop()); returns True if stopped. In slices
         (``lifeline.wait_interruptibly``): waiting whole, a service whose SIGTERM the kernel gave to one
-        of zenoh's threads sometimes never stopped (1 time in 6 when its router went down with it)."""
+        of zenoh's threads sometimes never stopped (2 of 7 tries with its router killed at the same moment)."""
         return wait_interruptibly(self._stop, timeout)
 
     def handle_signals(self) -> None:

@@ -57,7 +57,7 @@ def wait_interruptibly(event: threading.Event, timeout: float | None = None) -> 
     Python runs a signal's handler only in the main thread, when that thread next runs Python code,
     and the kernel may deliver SIGTERM to any thread that does not block it, zenoh's included; a main
     thread asleep on an event for good then never runs the handler that would stop it (a service
-    killed with its router, 1 time in 6). Waking every 0.2 s, it runs it within that long.
+    killed at the same moment as its router: 2 of 7 tries). Waking every 0.2 s, it runs it within that long.
     """
     deadline = None if timeout is None else time.monotonic() + timeout
     while True:
