@@ -57,7 +57,7 @@ class ServiceProcess:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", module, "--router", router, "--root", root, "--instance", self.instance, *args],
             cwd=ROOT,
-            env={**os.environ, **(env or {})},
+            env=child_env({**os.environ, **(env or {})}),  # a killed test run leaves no service behind
         )
 
     def wait_alive(self, session: zenoh.Session, timeout_s: float = 30.0) -> None:

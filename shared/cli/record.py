@@ -10,6 +10,7 @@ import time
 from shared.cli.busclient import open_client
 from shared.errors import DecodeError
 from shared.keys import TOPICS, Keys
+from shared.lifeline import wait_interruptibly
 from shared.recording import RecordingWriter
 
 
@@ -31,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     lock = threading.Lock()
     skipped = 0
-    with RecordingWriter(args.out) as writer, open_client(args.router) as session:
+    with open_client(args.router) as session, RecordingWriter(args.out) as writer:  # no router: no empty file
 
         def on_sample(sample, topic: str) -> None:
             nonlocal skipped
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
         subs = [session.declare_subscriber(keys.topic(t), lambda s, t=t: on_sample(s, t)) for t in topics]
         print(f"recording {', '.join(topics)} to {args.out} (Ctrl-C to stop)")
-        stop.wait(args.duration)
+        wait_interruptibly(stop, args.duration)  # Ctrl-C stops it whichever thread the kernel gives the signal
         for s in subs:
             s.undeclare()
         with lock:

@@ -173,10 +173,37 @@ def test_a_second_stack_on_a_taken_port_is_refused_before_anything_starts():
         assert "Traceback" not in router.stderr
 
 
-def test_a_command_with_no_router_to_talk_to_says_so_without_a_traceback():
+def test_a_command_with_no_router_to_talk_to_says_so_without_a_traceback(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    for cmd in (["status"], ["record", "/tmp/never.mcap", "--duration", "1"]):
+    log = tmp_path / "never.mcap"
+    for cmd in (["status"], ["record", str(log), "--duration", "1"]):
         proc = subprocess.run([sys.executable, "-m", "shared.cli", *cmd, "--router", endpoint], cwd=ROOT,
                               capture_output=True, text=True, timeout=60)
         assert proc.returncode == 1, proc.stdout + proc.stderr
         assert f"mimic {cmd[0]}: no zenoh router at {endpoint}" in proc.stderr and "Traceback" not in proc.stderr
+    assert not log.exists()  # nothing recorded, no empty log left behind
+
+
+def test_mimic_record_writes_what_the_bus_carries_and_stops_on_ctrl_c(router, session, tmp_path):
+    from shared import codec
+    from shared.messages import SupportMode
+    from shared.recording import read_messages
+
+    out = tmp_path / "rec.mcap"
+    rec = subprocess.Popen([sys.executable, "-m", "shared.cli", "record", str(out), "--router", router, "--topics", "nao/mode"],
+                           cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert rec.stdout.readline().startswith("recording nao/mode"), "mimic record did not start"
+        time.sleep(0.5)  # its subscriber reaches the router
+        for i in range(5):
+            msg = SupportMode.build(seq=i, frame_index=i, mode="double", previous="double", changed=False, reason="test")
+            session.put("mimic/nao/mode", codec.encode(msg))
+            time.sleep(0.05)
+        time.sleep(0.5)
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(10) == 0
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+    got = [m.message for m in read_messages(out, topics=["nao/mode"])]
+    assert [m.frame_index for m in got] == list(range(5))
