@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import queue
+import time
 from pathlib import Path
 
 from shared import codec
@@ -38,6 +39,14 @@ def options(args: argparse.Namespace) -> dict:
     return body
 
 
+STATUS_SILENCE_S = 5.0
+
+
+def _alive(session, keys: Keys) -> bool:
+    """capture-replay's liveliness token is there."""
+    return any(r.ok for r in session.liveliness().get(keys.service_token("capture-replay", "*"), timeout=1.0))
+
+
 def run(args: argparse.Namespace) -> int:
     keys = Keys(args.root)
     statuses: queue.Queue[ReplayStatus] = queue.Queue()
@@ -59,8 +68,19 @@ def run(args: argparse.Namespace) -> int:
         if args.no_wait:
             return 0
         try:
+            last = time.monotonic()
             while True:
-                status = statuses.get()
+                try:  # in slices: Ctrl-C given to one of zenoh's threads still interrupts within 0.2 s
+                    status = statuses.get(timeout=0.2)
+                except queue.Empty:
+                    if time.monotonic() - last > STATUS_SILENCE_S:  # a status per second of playing, but frames may be sparse
+                        if not _alive(session, keys):
+                            print(f"mimic replay: capture-replay is gone (no status for {STATUS_SILENCE_S:.0f} s and no "
+                                  "liveliness token); the replay is lost")
+                            return 1
+                        last = time.monotonic()
+                    continue
+                last = time.monotonic()
                 if status.replay_id != result["replay_id"]:
                     continue
                 if status.state == "playing":

@@ -99,3 +99,27 @@ def test_startup_file_replays_and_exits_when_asked(tmp_path, router, session, co
     proc = subprocess.run([sys.executable, "-m", "services.capture_replay", "--router", router, "--file", str(path), "--exit-when-done"], timeout=60)
     assert proc.returncode == 0
     assert len(frames.wait_for(10, 3)) == 10
+
+
+def test_mimic_replay_gives_up_when_capture_replay_dies_under_it(router, session, start_service):
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    svc = start_service(*SERVICE)
+    cli = subprocess.Popen([sys.executable, "-m", "shared.cli", "replay", "deepmimic:walk", "--loop", "--router", router],
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert cli.stdout.readline().startswith("replaying deepmimic:walk"), "the replay did not start"
+        time.sleep(1.5)
+        svc.proc.send_signal(signal.SIGKILL)
+        started = time.monotonic()
+        assert cli.wait(30) == 1
+        out = cli.stdout.read()
+        assert "capture-replay is gone" in out, out
+        assert time.monotonic() - started < 15  # the 5 s silence, a liveliness check, no more
+    finally:
+        if cli.poll() is None:
+            cli.kill()
