@@ -8,8 +8,10 @@ Clips are DeepMimic names, ``walk:cycles=4`` included (capture_replay.readers.de
 Walk commands reach the controller as balance-control passes them: cut to the planner's limits
 (BalanceController.walk_pieces) and queued (BalanceController.queue_walk). Per clip it prints what
 the commands compose to (footsteps.compose) and where the QP run's robot ended (torso x, y, yaw and
-the feet's midpoint, from its start at the origin): a walk outlasts the clip, so give it a
-``--tail-s`` long enough (``--clips walk:cycles=4 --passes 1 --tail-s 115``).
+the feet's midpoint and heading in the world), and how far the feet are from where the commands
+end when composed from the feet's stance at the first walk's start (the stand pose's feet are not
+exactly at the origin heading 0: 0.008 rad off makes 4 cm over a 4.9 m walk): a walk outlasts the
+clip, so give it a ``--tail-s`` long enough (``--clips walk:cycles=4 --passes 1 --tail-s 115``).
 
 The same chain as ``mimic imitate`` (capture-replay -> motion-mapping -> balance-control ->
 simulation -> evaluation) in one process and lockstep, so a run is deterministic and much faster
@@ -150,6 +152,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     frames: list[dict] = []
     solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
     fell_at = None
+    walk_start = None  # the measured stance the first walk began from: the commands compose from there
     followed = speed_limited(rows, settings)
     gaits: list[dict] = []  # each walk the robot started: planned steps, steps kept, stopped early, length [s]
     pending_eval = None  # index of the frame whose answer is the state before the next emission
@@ -183,6 +186,8 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
             g = ctrl.gait
             if g is not None and g is not gait_before:
                 gaits.append({"planned_steps": len(g.steps), "planned_s": g.length * PERIOD_S, "gait": g})
+                if walk_start is None:
+                    walk_start = ctrl.walk_started_from
             sim.command(out.names, out.positions, out.velocities)
             d = out.diagnostics
             solve_ms.append(1e3 * d.solve_time_s)
@@ -208,11 +213,14 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     end = sim.snapshot()
     w, x, y, z = end.base_quaternion
     feet = 0.5 * (sim.data.site("l_foot").xpos + sim.data.site("r_foot").xpos)
+    yaws = [math.atan2(m[3], m[0]) for m in (sim.data.site("l_foot").xmat, sim.data.site("r_foot").xmat)]
+    feet_yaw = yaws[0] + 0.5 * math.atan2(math.sin(yaws[1] - yaws[0]), math.cos(yaws[1] - yaws[0]))
     return {"gaits": gaits, "frames": frames, "fell_at_s": fell_at, "n_frames": len(rows), "solve_ms": solve_ms,
             "qp_margin": qp_margin, "phys_margin": phys_margin, "robot_singles": singles,
             "end_torso": [float(end.base_position[0]), float(end.base_position[1]),
                           math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))],
-            "end_feet": [float(feet[0]), float(feet[1])], "wall_s": time.perf_counter() - t0}
+            "end_feet": [float(feet[0]), float(feet[1]), feet_yaw], "wall_s": time.perf_counter() - t0,
+            "walk_start": None if walk_start is None else list(walk_start)}
 
 
 def _evaluate(row, snap, skel: NaoSkeleton, ctrl: BalanceController | None, followed: dict[str, np.ndarray]) -> dict:
@@ -284,7 +292,7 @@ def summarise(res: dict) -> dict:
            "qp_p50_ms": float(np.percentile(res["solve_ms"], 50)) if res["solve_ms"] else None,
            "qp_p99_ms": float(np.percentile(res["solve_ms"], 99)) if res["solve_ms"] else None,
            "wall_s": res["wall_s"], "phases": {}, "robot_phases": {}, "attribution": {},
-           "end_torso": res.get("end_torso"), "end_feet": res.get("end_feet")}
+           "end_torso": res.get("end_torso"), "end_feet": res.get("end_feet"), "walk_start": res.get("walk_start")}
     for ph in ("D", "S", "W", "all"):
         fr = [f for f in res["frames"] if ph == "all" or f["phase"] == ph]
         if fr:
@@ -443,7 +451,14 @@ def main() -> int:
             t, f = runs["qp"]["end_torso"], runs["qp"]["end_feet"]
             print(f"  the commands compose to dx {total.dx_m:.3f} dy {total.dy_m:.3f} m, dθ {total.dtheta_rad:.3f} rad; "
                   f"the qp robot's torso ended at x {t[0]:.3f} y {t[1]:.3f} m, yaw {t[2]:.3f} rad (feet midpoint "
-                  f"{f[0]:.3f}, {f[1]:.3f}) after --tail-s {args.tail_s:g} s (a long walk needs a long tail)")
+                  f"{f[0]:.3f}, {f[1]:.3f}, heading {f[2]:.3f}) after --tail-s {args.tail_s:g} s (a long walk needs a long tail)")
+            if runs["qp"].get("walk_start") is not None:
+                start = WalkCommand(*runs["qp"]["walk_start"])
+                goal = compose(start, total)
+                print(f"  from the feet's stance when the first walk began (x {start.dx_m:.3f} y {start.dy_m:.3f} m, heading "
+                      f"{start.dtheta_rad:.4f} rad) the commands end at x {goal.dx_m:.3f} y {goal.dy_m:.3f} m, heading "
+                      f"{goal.dtheta_rad:.3f} rad: the feet are {1e3 * math.hypot(f[0] - goal.dx_m, f[1] - goal.dy_m):.1f} mm "
+                      f"and {abs(math.remainder(f[2] - goal.dtheta_rad, math.tau)):.3f} rad from there")
         for label, s_ in runs.items():
             g = s_.get("gaits", {})
             if g.get("n"):

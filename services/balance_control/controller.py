@@ -154,7 +154,8 @@ class BalanceSettings:
     --clips walk:cycles=4 --passes 1 --tail-s 115 --no-bypass), the torso: open loop 4.74 m ahead,
     0.31 m right, turned 0.11 rad; chain 4.86 m, 0.12 m, 0.16 rad (five corrections of 2-26 mm and
     up to 0.017 rad, two walked on their own); chain and end 4.89 m, 0.12 m, 0.19 rad, the feet's
-    midpoint 4.877 m ahead and 0.093 m right. A 1 m walk: 0.945 m open loop, within 3.1 mm with the end correction
+    midpoint 4.877 m ahead and 0.093 m right, 1.7 mm from where the commands end composed from the
+    feet's start stance (turned -0.0079 rad: the stand pose). A 1 m walk: 0.945 m open loop, within 3.1 mm with the end correction
     (a 2-step walk, ~3 s more). walk_correction_max: a shortfall beyond ±(dx, dy [m], dtheta [rad])
     is not one (a slip, a push) and is left alone.
     """
@@ -390,6 +391,12 @@ class BalanceController:
     def drop_walks(self) -> None:
         """Forget every walk waiting (not the one under way)."""
         self._walks.clear()
+
+    @property
+    def walk_started_from(self) -> WalkCommand | None:
+        """The measured robot's stance (feet midpoint x, y [m] and heading [rad] in the world) when the
+        walk under way, or the last one, began; None before any walk or without a measured torso pose."""
+        return None if self._walk_from is None else self._walk_from[1]
 
     @property
     def stable_pose(self) -> np.ndarray:
