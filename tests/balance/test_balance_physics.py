@@ -210,6 +210,10 @@ def test_a_single_walk_makes_up_its_shortfall_with_a_short_walk_of_its_own() -> 
     moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
     assert float(np.linalg.norm(moved - np.array([1.0, 0.0]))) <= 0.01, moved
     assert abs(math.atan2(math.sin(yaw1 - yaw0), math.cos(yaw1 - yaw0))) <= 0.03
+    # the correction began where the measured robot stood after the 1 m walk: short of it, not at the plan
+    began = ctrl.walk_started_from
+    ahead = np.array([[c, s_], [-s_, c]]) @ (np.array([began.dx_m, began.dy_m]) - p0)
+    assert 0.93 < ahead[0] < 0.99 and abs(ahead[1]) < 0.01, ahead
 
 
 def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a_short_one_is_undone() -> None:
