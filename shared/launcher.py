@@ -14,8 +14,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from shared.lifeline import child_env
 from shared.errors import MimicError
+from shared.lifeline import child_env
 from shared.router import endpoint_in_use, wait_for_endpoint
 from shared.stack import Launch
 

@@ -1,4 +1,4 @@
-"""A child of the launcher dies with it, however the launcher ends; a signal stops a process whichever thread gets it.
+"""Children that end with their launcher however it ends, and waits that a signal can always interrupt.
 
 ``mimic up`` stops its children on SIGINT, SIGTERM and SIGHUP. Killed outright (SIGKILL, the OOM
 killer, a crash), it cannot: its children run in sessions of their own (so a terminal's Ctrl-C
@@ -6,7 +6,8 @@ reaches only the launcher, which stops them in order), and would go on without i
 router holding port 7447 and services publishing to nobody, until the next ``mimic up`` finds the
 port taken. So the launcher names itself in the child's environment (``child_env``) and the child,
 as it starts (``die_with_parent``: the router and every service), asks Linux to send it SIGTERM
-when its parent ends (``prctl(PR_SET_PDEATHSIG)``), which its own handler turns into a clean stop.
+when its parent ends (``prctl(PR_SET_PDEATHSIG)``): a clean stop once its handler is installed,
+before that SIGTERM's default, which ends it at once.
 
 Linux sends the signal when the *thread* that started the child ends, so a launcher starts its
 children from the thread that outlives them (``launcher.Supervisor`` does: the one that runs it).
