@@ -16,7 +16,10 @@ The router runs SCHED_FIFO at its default priority, the subscriber at ``--realti
 the publishing thread at ``--publisher-realtime-priority`` (both default 30, what capture-replay,
 motion-mapping and balance-control ask for; 0 for the normal scheduler), as ``mimic up`` runs them
 (shared/realtime.py); ``--router-realtime-priority 0`` for a normal router.
-Prints p50/p99/p99.9 latency and loss per path and rate, and the ratios of medians to raw.
+The subscriber's main thread waits for the end as a service's does (on an event, in 0.2 s slices);
+``--subscriber-poll-ms 10`` makes it poll as the bench did before session 12, which cost the typed
+paths ~0.05 ms at p99. Prints p50/p99/p99.9 latency and loss per path and rate, and the ratios of
+medians to raw.
 Where the typed path's time goes per stage: scripts/bench_codec.py.
 Usage: .venv/bin/python scripts/bench_bus.py [--seconds 10] [--rates 30 100 500]
 """
@@ -45,7 +48,7 @@ from shared.bus import Node, open_session, zenoh_config  # noqa: E402
 from shared.contract import Contract, Port  # noqa: E402
 from shared.messages import SkeletonFrame  # noqa: E402
 from shared.realtime import permitted, set_realtime  # noqa: E402
-from shared.lifeline import child_env  # noqa: E402
+from shared.lifeline import child_env, wait_interruptibly  # noqa: E402
 from shared.router import REALTIME_PRIORITY, wait_for_endpoint  # noqa: E402
 from shared.settings import ServiceSettings  # noqa: E402
 
@@ -64,18 +67,19 @@ def _frame_fields(i: int) -> dict:
     return dict(body_id=1, frame_index=i, positions_camera=tuple((rng.normal(0, 0.3, 75) + 2.0).tolist()), tracking=("tracked",) * 25)
 
 
-def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int) -> None:
-    """Child process: record one latency [s] per message until STOP."""
+def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int, poll_ms: float = 0.0) -> None:
+    """Child process: record one latency [s] per message until STOP. Its main thread waits as a
+    service's does (Node.wait: in 0.2 s slices); ``poll_ms`` > 0 polls a flag that often instead (the
+    bench before session 12: 10 ms)."""
     set_realtime(realtime_priority, "bench subscriber")  # before the session: zenoh's threads inherit it
     latencies: list[float] = []
-    done = False
+    done = threading.Event()
     if mode == "raw":
         def on_sample(sample: zenoh.Sample) -> None:
-            nonlocal done
             now = time.time_ns()
             payload = sample.payload.to_bytes()
             if payload == STOP:
-                done = True
+                done.set()
                 return
             latencies.append((now - struct.unpack_from("<q", payload)[0]) * 1e-9)
 
@@ -89,14 +93,16 @@ def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int) -> No
         node.subscribe("capture/skeleton", lambda m: latencies.append(time.time() - m.header.stamp_s), inline=mode == "inline")
 
         def on_stop(sample: zenoh.Sample) -> None:
-            nonlocal done
-            done = True
+            done.set()
 
         stop_sub = session.declare_subscriber(RAW_KEY, on_stop)
         sub = None
     Path(out + ".ready").touch()
-    while not done:
-        time.sleep(0.01)
+    if poll_ms > 0:
+        while not done.is_set():
+            time.sleep(poll_ms / 1e3)
+    else:
+        wait_interruptibly(done)
     time.sleep(0.05)
     np.save(out, np.array(latencies))
     for s in (sub, stop_sub):
@@ -106,10 +112,11 @@ def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int) -> No
 
 
 def publish(endpoint: str, mode: str, rate_hz: float, seconds: float, tmp: Path, realtime_priority: int,
-            publisher_priority: int) -> tuple[np.ndarray, int]:
+            publisher_priority: int, poll_ms: float = 0.0) -> tuple[np.ndarray, int]:
     out = str(tmp / f"{mode}-{rate_hz:g}")
     child = subprocess.Popen([sys.executable, __file__, "--role", "sub", "--endpoint", endpoint, "--mode", mode, "--out", out,
-                              "--realtime-priority", str(realtime_priority)])
+                              "--realtime-priority", str(realtime_priority), "--subscriber-poll-ms", str(poll_ms)],
+                             env=child_env())
     while not Path(out + ".ready").exists():
         time.sleep(0.01)
     time.sleep(0.5)
@@ -177,13 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--router-realtime-priority", type=int, default=REALTIME_PRIORITY, help="the router's (0: normal)")
     parser.add_argument("--publisher-realtime-priority", type=int, default=30,
                         help="the publishing thread's (0: normal); capture-replay, the stack's first publisher, asks for 30")
+    parser.add_argument("--subscriber-poll-ms", type=float, default=0.0,
+                        help="the subscriber's main thread polls for the end this often [ms] instead of waiting as a "
+                             "service does (0, default); 10 is the bench before session 12")
     parser.add_argument("--role", choices=["main", "sub"], default="main", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
     parser.add_argument("--mode", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role == "sub":
-        subscriber(args.endpoint, args.mode, args.out, args.realtime_priority)
+        subscriber(args.endpoint, args.mode, args.out, args.realtime_priority, args.subscriber_poll_ms)
         return 0
     with private_router(args.router_realtime_priority) as endpoint:
         payload = len(SkeletonFrame.build(**_frame_fields(0)).model_dump_json())
@@ -197,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
             for rate in args.rates:
                 for mode in MODES:
                     lat, sent = publish(endpoint, mode, rate, args.seconds, Path(tmp), args.realtime_priority,
-                                        args.publisher_realtime_priority)
+                                        args.publisher_realtime_priority, args.subscriber_poll_ms)
                     ms = lat * 1e3
                     p50, p99, p999 = np.percentile(ms, [50, 99, 99.9]) if len(ms) else (np.nan,) * 3
                     medians[(mode, rate)] = p50
