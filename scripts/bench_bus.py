@@ -48,7 +48,7 @@ from shared.bus import Node, open_session, zenoh_config  # noqa: E402
 from shared.contract import Contract, Port  # noqa: E402
 from shared.messages import SkeletonFrame  # noqa: E402
 from shared.realtime import permitted, set_realtime  # noqa: E402
-from shared.lifeline import child_env, wait_interruptibly  # noqa: E402
+from shared.lifeline import child_env, die_with_parent, wait_interruptibly  # noqa: E402
 from shared.router import REALTIME_PRIORITY, wait_for_endpoint  # noqa: E402
 from shared.settings import ServiceSettings  # noqa: E402
 
@@ -72,6 +72,7 @@ def subscriber(endpoint: str, mode: str, out: str, realtime_priority: int, poll_
     service's does (Node.wait: in 0.2 s slices); ``poll_ms`` > 0 polls a flag that often instead (the
     bench before session 12: 10 ms)."""
     set_realtime(realtime_priority, "bench subscriber")  # before the session: zenoh's threads inherit it
+    die_with_parent()  # a killed bench leaves no subscriber behind
     latencies: list[float] = []
     done = threading.Event()
     if mode == "raw":

@@ -42,7 +42,7 @@ def die_with_parent(env: dict[str, str] | None = None) -> bool:
     """
     env = os.environ if env is None else env
     parent = env.pop(PARENT_ENV, None)
-    if not parent or not sys.platform.startswith("linux"):
+    if not parent or not parent.isdigit() or not sys.platform.startswith("linux"):
         return False
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:

@@ -207,3 +207,11 @@ def test_mimic_record_writes_what_the_bus_carries_and_stops_on_ctrl_c(router, se
             rec.kill()
     got = [m.message for m in read_messages(out, topics=["nao/mode"])]
     assert [m.frame_index for m in got] == list(range(5))
+
+
+def test_die_with_parent_ignores_a_process_not_started_by_a_launcher_or_a_garbled_pid():
+    from shared.lifeline import PARENT_ENV, die_with_parent
+
+    assert die_with_parent({}) is False
+    env = {PARENT_ENV: "not-a-pid"}
+    assert die_with_parent(env) is False and PARENT_ENV not in env  # taken out: children do not inherit it
