@@ -77,13 +77,13 @@ from services.capture_replay.noise import NoiseSettings, apply_noise  # noqa: E4
 from services.capture_replay.readers import read_recording  # noqa: E402
 from services.evaluation.nao_links import NaoSkeleton, to_camera  # noqa: E402
 from services.evaluation.similarity import align_lower_torso, similarity  # noqa: E402
-from services.evaluation.speed_limit import follow  # noqa: E402
+from services.evaluation.speed_limit import follow_nao  # noqa: E402
 from services.motion_mapping.mapper import MapperSettings, MotionMapper  # noqa: E402
 from services.motion_mapping.locomotion import LocomotionSettings  # noqa: E402
 from services.motion_mapping.mode_switch import ModeSwitchSettings, SupportMode  # noqa: E402
 from services.simulation.physics import Simulator  # noqa: E402
 from services.simulation.support import signed_distance_inside  # noqa: E402
-from shared.robots.nao import NAO_JOINTS, joint_limits, stand_pose, velocity_limits  # noqa: E402
+from shared.robots.nao import NAO_JOINTS, joint_limits, stand_pose  # noqa: E402
 
 PERIOD_S = 0.01
 MODE_NAMES = {SupportMode.DOUBLE: "double", SupportMode.SINGLE_LEFT: "left", SupportMode.SINGLE_RIGHT: "right",
@@ -111,21 +111,14 @@ def map_stream(seq, passes: int, mapper_settings: MapperSettings = MapperSetting
     return rows
 
 
-def speed_limited(rows, settings: BalanceSettings) -> dict[str, np.ndarray]:
+def speed_limited(rows, qp_vmax: np.ndarray) -> dict[str, np.ndarray]:
     """The mapped targets as joints with only speed limits follow them (services/evaluation/speed_limit.py),
     one row per emission in NAO_JOINTS order: at the vendor's maximum speeds ("vmax") and at the QP's
-    bounds ("qpv": velocity_scale of them, the legs' and the upper body's apart; QpSettings)."""
-    vendor = velocity_limits()
-    v = np.array([vendor[n] for n in NAO_JOINTS])
-    q = settings.qp
-    leg = np.array([any(k in n for k in ("Hip", "Knee", "Ankle")) for n in NAO_JOINTS])
-    scale = np.where(leg, q.leg_velocity_scale or q.velocity_scale, q.upper_velocity_scale or q.velocity_scale)
-    lim = joint_limits()
-    lo, hi = np.array([lim[n][0] for n in NAO_JOINTS]), np.array([lim[n][1] for n in NAO_JOINTS])
+    bounds ("qpv": ``qp_vmax``, WholeBodyQp.vmax)."""
     times = np.array([r[0] for r in rows])
     targets = np.array([[r[2].get(n, np.nan) for n in NAO_JOINTS] for r in rows])
     start = np.array([stand_pose()[n] for n in NAO_JOINTS])
-    return {k: follow(times, targets, vm, start, lo, hi) for k, vm in (("vmax", v), ("qpv", v * scale))}
+    return {"vmax": follow_nao(times, targets, start), "qpv": follow_nao(times, targets, start, qp_vmax)}
 
 
 def false_switches(noisy_rows, clean_rows, window: int = 3) -> int:
@@ -153,7 +146,7 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
     solve_ms, qp_margin, phys_margin, robot_modes = [], [], [], []
     fell_at = None
     walk_start = None  # the measured stance the first walk began from: the commands compose from there
-    followed = speed_limited(rows, settings)
+    followed = speed_limited(rows, ctrl.qp.vmax)
     gaits: list[dict] = []  # each walk the robot started: planned steps, steps kept, stopped early, length [s]
     pending_eval = None  # index of the frame whose answer is the state before the next emission
     t0 = time.perf_counter()

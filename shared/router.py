@@ -49,16 +49,11 @@ def wait_for_endpoint(endpoint: str, timeout_s: float = 10.0) -> None:
     Raises:
         TimeoutError: nothing listens there within ``timeout_s``.
     """
-    host, port = tcp_address(endpoint)
     deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            with socket.create_connection((host, port), timeout=0.5):
-                return
-        except OSError:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"no zenoh router at {endpoint} after {timeout_s:.0f} s") from None
-            time.sleep(0.05)
+    while not endpoint_in_use(endpoint):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no zenoh router at {endpoint} after {timeout_s:.0f} s")
+        time.sleep(0.05)
 
 
 def endpoint_in_use(endpoint: str) -> bool:

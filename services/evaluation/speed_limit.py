@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from shared.robots.nao import NAO_JOINTS, joint_limits, velocity_limits
+
 
 def follow(times_s: np.ndarray, targets: np.ndarray, vmax: np.ndarray, start: np.ndarray,
            lower: np.ndarray | None = None, upper: np.ndarray | None = None) -> np.ndarray:
@@ -61,3 +63,14 @@ def follow(times_s: np.ndarray, targets: np.ndarray, vmax: np.ndarray, start: np
         q = q + np.clip(goal - q, -reach, reach)
         out[k] = q
     return out
+
+
+def follow_nao(times_s: np.ndarray, targets: np.ndarray, start: np.ndarray, vmax: np.ndarray | None = None) -> np.ndarray:
+    """``follow`` for the NAO: targets and ``start`` in NAO_JOINTS order, clipped to the NAO's joint
+    limits; ``vmax`` [rad/s] per joint, default the vendor's maximum speeds."""
+    lim = joint_limits()
+    if vmax is None:
+        vendor = velocity_limits()
+        vmax = np.array([vendor[n] for n in NAO_JOINTS])
+    return follow(times_s, targets, vmax, start, np.array([lim[n][0] for n in NAO_JOINTS]),
+                  np.array([lim[n][1] for n in NAO_JOINTS]))

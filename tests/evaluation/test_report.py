@@ -189,6 +189,7 @@ def test_the_mapping_at_the_naos_joint_speeds_is_the_mapping_where_the_joints_ke
     speeds they are the mapping alone, frame for frame, once the joints have come from the stand pose
     to the first targets (up to 0.2 rad away: the first frame); at 0.05 rad/s they stay near the stand
     pose, which scores otherwise (the scripted targets are not the clip's person, so not lower)."""
+    from services.evaluation import speed_limit
     from shared.robots import nao
 
     synth.synth_run(tmp_path / "run.mcap", similarity=False)
@@ -202,7 +203,7 @@ def test_the_mapping_at_the_naos_joint_speeds_is_the_mapping_where_the_joints_ke
     assert abs(slow[first] - fast[first]) > 1e-6  # not there yet
     assert max(abs(slow[f] - fast[f]) for f in slow if f > first) < 1e-9
     vmax = nao.velocity_limits()
-    monkeypatch.setattr(nao, "velocity_limits", lambda *a: {k: 0.05 for k in vmax})
+    monkeypatch.setattr(speed_limit, "velocity_limits", lambda *a: {k: 0.05 for k in vmax})
     s = write_report(tmp_path / "run.mcap", tmp_path / "out2").summary
     assert abs(s["similarity_at_joint_speeds"]["all"]["wbf_mean"] - mapped["all"]["wbf_mean"]) > 0.01
     assert "mapping at the NAO's joint speeds" in (tmp_path / "out2" / "report.md").read_text()

@@ -17,7 +17,7 @@ from services.evaluation.report.align import Timeline
 from services.evaluation.report.load import RunLog
 from services.evaluation.report.margin import Fall, com_margins, falls
 from services.evaluation.similarity import LINKS, align_lower_torso, similarity
-from services.evaluation.speed_limit import follow
+from services.evaluation.speed_limit import follow_nao
 from shared.robots.nao import NAO_JOINTS
 
 Columns = dict[str, np.ndarray]
@@ -57,7 +57,7 @@ def speed_limited_similarity(run: RunLog, tl: Timeline) -> FrameSimilarity:
     """The mapping as a NAO with only its vendor joint-speed limits could follow it in real time
     (``speed_limit.follow`` from the robot's first logged state, the frames in capture order and
     timed by their capture stamps), judged as the mapping alone is (the person's lower-torso orientation)."""
-    from shared.robots.nao import joint_limits, stand_pose, velocity_limits  # noqa: PLC0415 - reads the model
+    from shared.robots.nao import stand_pose  # noqa: PLC0415 - reads the model
 
     tg, st = run["nao/targets"], run["nao/state"]
     n = len(tl)
@@ -69,10 +69,8 @@ def speed_limited_similarity(run: RunLog, tl: Timeline) -> FrameSimilarity:
     start = np.array([stand_pose()[j] for j in NAO_JOINTS])
     if len(st):
         start = np.where(np.isfinite(st.positions[0]), st.positions[0], start)
-    lim, vmax = joint_limits(), velocity_limits()
     followed = np.empty_like(tg.positions)
-    followed[order] = follow(times[order], tg.positions[order], np.array([vmax[j] for j in NAO_JOINTS]), start,
-                             np.array([lim[j][0] for j in NAO_JOINTS]), np.array([lim[j][1] for j in NAO_JOINTS]))
+    followed[order] = follow_nao(times[order], tg.positions[order], start)
     return _computed(run, tl, "targets", followed)
 
 
