@@ -51,6 +51,9 @@ class BalanceSettings:
     the gait holds them (target rate 0: they move only as far as the feet, CoM and torso tasks
     need), ramped back to 1 over leg_blend_s; place_leg_weight while the free foot is set flat and
     lowered (FLATTEN, LOWER), hold_leg_weight in the other held phases (shift, lift, walking).
+    While walking the knees' target is the stand pose's bend (0.7 rad), not their rate 0: a walk
+    that began on straight knees kept the stance knee straight, singular, and fell (with
+    GaitSettings.max_com_height_m; README, balance-control).
     Why 0.2 (was 0.1 for all): the held legs bend less for the torso-tilt and CoM tasks, so they
     stay nearer the person's (measured, scripts/bench_imitation_inprocess.py --tilt on --no-bypass,
     noise seeds 0, 1, 2, 0 falls: double-support WBF/LLF walk +.002-.003/+.004-.005, punch
@@ -321,6 +324,10 @@ class BalanceController:
         self._polygons: dict[tuple[str, ...], object] = {}
         self._last_sides: tuple[str, ...] | None = None
         self._last_measured: MeasuredState | None = None
+        self._walk_posture = joint_vector(stand_pose())  # the knees' reference while walking (_objective)
+        self._knees = np.array([NAO_JOINTS.index(n) for n in ("LKneePitch", "RKneePitch")])
+        cap = settings.gait.max_com_height_m
+        self.walk_com_height_max = self._stand_com_height() if cap is None else float(cap)
 
     # --- state ---------------------------------------------------------------------------
     def reset(self, q=None, base_pos=None, base_quat=None) -> None:
@@ -353,7 +360,7 @@ class BalanceController:
         self._leg_blend = 1.0
         self._double_s = self.settings.walk_settle_s  # standing since the reset: a walk may start at once
         # the preview gains of a walk from this stance, computed now rather than in the period a walk starts
-        closed_loop(preview_model(self.settings.gait, self.settings.dt_s, float(self.qp.com()[2]) - self.ground_z))
+        closed_loop(preview_model(self.settings.gait, self.settings.dt_s, float(self._walk_com()[2]) - self.ground_z))
 
     # --- walks waiting ------------------------------------------------------------------------
     @property
@@ -617,15 +624,27 @@ class BalanceController:
 
     def _walk_com(self) -> np.ndarray:
         """The CoM a walk is planned from: the model's now, at the height of the chain's first walk when
-        it follows another back to back (walks queued while one ran). Each walk holds the CoM at the
-        height it started at, and each ended ~1.5-2 mm higher than that: re-measured per walk, the
-        height ratcheted up 5.5 mm over a five-walk chain (deepmimic:walk:cycles=4; held, the five
-        starts stay within 2 mm)."""
+        it follows another back to back (walks queued while one ran), and never higher than
+        ``walk_com_height_max`` over the soles (GaitSettings.max_com_height_m). Each walk holds the
+        CoM at the height it started at, and each ended ~1.5-2 mm higher than that: re-measured per
+        walk, the height ratcheted up 5.5 mm over a five-walk chain (deepmimic:walk:cycles=4; held,
+        the five starts stay within 2 mm)."""
         com = self.qp.com()
         if self._chain_height is not None:
-            com = com.copy()
             com[2] = self._chain_height
+        com[2] = min(com[2], self.ground_z + self.walk_com_height_max)
         return com
+
+    def _stand_com_height(self) -> float:
+        """The stand pose's CoM height over its lowest sole corner [m], on the model."""
+        d = self._fk
+        d.qpos[:] = 0.0
+        d.qpos[3] = 1.0
+        d.qpos[self.qp.qadr] = joint_vector(stand_pose())
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        sole = min(self.feet.corners(d, s)[:, 2].min() for s in SIDES)
+        return float(d.subtree_com[self.qp.torso][2] - sole)
 
     def _start_walk(self, gait: Gait, measured: MeasuredState | None = None) -> None:
         self._planning = self._planned = None
@@ -705,6 +724,7 @@ class BalanceController:
         rates[self._legs] *= self._leg_blend
         if plan.phase == Phase.WALK:
             rates[self._arms] = np.clip(rates[self._arms], -s.walk_arm_speed, s.walk_arm_speed)
+            rates[self._knees] = qp.target_rates(self._walk_posture, s.target_gain)[self._knees]
         tasks: list[Task] = []
         jcom = qp.com_jacobian()
         com = qp.com()

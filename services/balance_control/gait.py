@@ -28,7 +28,13 @@ class GaitSettings:
     arms (qp.upper_velocity_scale 0.8), fell on punch and dance_a in scripts/bench_imitation_inprocess.py.
     Alone (arms as they are), 0.45 s + 0.15 s and 10 cm steps (footsteps.max_step_x_m), each and both,
     left walk, kick and dance_a unchanged and moved punch by -.004 to +.012 (noise seeds 0-2): the
-    judged frames end before a faster walk would show (the clip's 1 s tail)."""
+    judged frames end before a faster walk would show (the clip's 1 s tail).
+
+    max_com_height_m: the highest CoM a walk runs at, over the soles [m]; None: the stand pose's
+    (knees bent 0.7 rad, NAOqi's walk-init posture; BalanceController works it out from its model).
+    A walk holds its CoM at the height it starts at, lowered to this: a person standing straight
+    maps to straight knees, and a walk planned at that height (1 cm higher) kept the stance leg
+    straight under the swing, a singular leg: the NAO fell on a plain 0.3 m walk."""
 
     single_s: float = 0.5
     double_s: float = 0.2
@@ -36,6 +42,7 @@ class GaitSettings:
     end_s: float = 1.0
     step_height_m: float = 0.02
     swing_speed: float = 0.3
+    max_com_height_m: float | None = None
     footsteps: FootstepSettings = field(default_factory=FootstepSettings)
     preview: PreviewSettings = field(default_factory=PreviewSettings)
 

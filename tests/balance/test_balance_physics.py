@@ -13,6 +13,7 @@ from services.balance_control.controller import BalanceSettings
 from services.balance_control.footsteps import WalkCommand
 from services.balance_control.transitions import TransitionSettings
 from services.simulation.support import signed_distance_inside
+from shared.robots.nao import stand_pose
 
 MARGIN_DOUBLE = TransitionSettings().margin_double_m
 MARGIN_SINGLE = TransitionSettings().margin_single_m
@@ -271,3 +272,27 @@ def test_a_walk_stopped_by_a_one_leg_request_lands_side_by_side_without_falling_
     feet = periods[i].feet
     assert abs(periods[i].yaw["left"] - periods[i].yaw["right"]) < 0.03
     assert 0.09 <= float(np.linalg.norm((feet["left"] - feet["right"])[:2])) <= 0.115
+
+
+def test_a_walk_from_straight_legs_bends_the_knees_and_walks_without_falling() -> None:
+    """A person standing straight maps to straight knees (a BVH T-pose, legs and hips at 0); the
+    robot straightens its legs in double support, then walks 0.3 m. The walk runs at the stand
+    pose's CoM height at most (GaitSettings.max_com_height_m) and bends the knees toward the stand
+    pose's (the QP's knee reference while walking): planned at the straight-legged height with the
+    legs held, the stance knee stayed straight, singular, and the NAO fell within 2.5 s."""
+    straight = stand_with(**{f"{s}{j}": -stand_pose()[f"{s}{j}"] for s in "LR" for j in ("HipPitch", "KneePitch", "AnklePitch")})
+    knees_at_start: list[float] = []
+
+    def until(p: Period) -> bool:
+        if not knees_at_start and p.out.diagnostics.phase == "walk":
+            knees_at_start.append(max(p.snap.positions[p.snap.names.index(k)] for k in ("LKneePitch", "RKneePitch")))
+        return p.t > 3.0 and p.out.diagnostics.phase == "double"
+
+    periods, _, ctrl = run(20.0, targets=lambda t: straight, walks_at={2.5: WalkCommand(0.3, 0.0, 0.0)}, until=until)
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    assert knees_at_start and knees_at_start[0] < 0.2, f"the knees were not straight when the walk began: {knees_at_start}"
+    assert periods[-1].out.diagnostics.phase == "double" and ctrl.gait is None, "the walk did not end"
+    (p0, yaw0), (p1, _) = feet_frame(run(0.01)[0][0]), feet_frame(periods[-1])
+    c, s_ = math.cos(yaw0), math.sin(yaw0)
+    moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
+    assert float(np.linalg.norm(moved - np.array([0.3, 0.0]))) <= 0.015 + 0.03, f"moved {moved.round(4)}"
