@@ -10,7 +10,7 @@ from services.capture_replay.contract import CONTRACT, ReplayOptions, Settings
 from services.capture_replay.readers import read_recording
 from services.capture_replay.replayer import Emission, replay
 from shared.bus import Node
-from shared.errors import MimicError, RequestError
+from shared.errors import MimicError, RequestError, reason
 from shared.messages.skeleton import confidence_name, hand_state_name, tracking_name
 from shared.service import service_node
 
@@ -39,7 +39,8 @@ class CaptureReplay:
             self.finished.clear()
             self._thread = threading.Thread(target=self._play, args=(seq, options, self._stop), daemon=True, name="replay")
             self._thread.start()
-        return {"replay_id": options.replay_id, "frames": len(seq), "duration_s": seq.duration_s, "rate_hz": seq.rate_hz}
+        return {"replay_id": options.replay_id, "frames": len(seq), "duration_s": seq.duration_s, "rate_hz": seq.rate_hz,
+                "instance": self.node.settings.instance}  # whose liveliness token `mimic replay` watches
 
     def stop(self) -> dict:
         with self._lock:
@@ -100,7 +101,7 @@ def main(settings: Settings) -> None:
             try:
                 options = ReplayOptions.model_validate(body)
             except ValueError as exc:
-                raise RequestError(f"invalid replay options: {exc}") from None
+                raise RequestError(f"invalid replay options: {reason(exc)}") from None
             return service.start(options)
 
         node.request("replay", on_replay)

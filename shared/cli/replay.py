@@ -42,9 +42,10 @@ def options(args: argparse.Namespace) -> dict:
 STATUS_SILENCE_S = 5.0
 
 
-def _alive(session, keys: Keys) -> bool:
-    """capture-replay's liveliness token is there."""
-    return any(r.ok for r in session.liveliness().get(keys.service_token("capture-replay", "*"), timeout=1.0))
+def _alive(session, keys: Keys, instance: str = "*") -> bool:
+    """The liveliness token of the capture-replay ``instance`` that took the replay is there (one
+    restarted by ``mimic up`` is another instance, which knows nothing of the replay)."""
+    return any(r.ok for r in session.liveliness().get(keys.service_token("capture-replay", instance), timeout=1.0))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,15 +75,17 @@ def run(args: argparse.Namespace) -> int:
                     status = statuses.get(timeout=0.2)
                 except queue.Empty:
                     if time.monotonic() - last > STATUS_SILENCE_S:  # a status per second of playing, but frames may be sparse
-                        if not _alive(session, keys):
-                            print(f"mimic replay: capture-replay is gone (no status for {STATUS_SILENCE_S:.0f} s and no "
-                                  "liveliness token); the replay is lost")
+                        instance = result.get("instance") or "*"
+                        if not _alive(session, keys, instance):
+                            print(f"mimic replay: capture-replay is gone (instance {instance}: no status for "
+                                  f"{STATUS_SILENCE_S:.0f} s and no liveliness token; one restarted does not resume "
+                                  "the replay); the replay is lost")
                             return 1
                         last = time.monotonic()
                     continue
-                last = time.monotonic()
                 if status.replay_id != result["replay_id"]:
-                    continue
+                    continue  # another replay's (or a restarted capture-replay's): not a sign of ours
+                last = time.monotonic()
                 if status.state == "playing":
                     print(f"  {status.frames_sent} frames sent")
                 elif status.state in ("finished", "stopped", "failed"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from conftest import query_json
 from services.capture_replay.readers import write_ntu_skeleton
@@ -85,6 +86,7 @@ def test_bad_requests_get_a_reason_are_counted_and_the_service_keeps_running(tmp
     assert not bad["ok"] and "broken.skeleton" in bad["error"] and "line" in bad["error"]
     junk = query_json(session, "mimic/service/capture-replay/replay", {"speed": "fast"})
     assert not junk["ok"] and "invalid replay options" in junk["error"]
+    assert "\n" not in junk["error"] and "pydantic.dev" not in junk["error"], junk["error"]  # one line, not pydantic's dump
     health = svc.health(session)
     assert health["rejected"]["mimic/service/capture-replay/replay"] == 3
     assert svc.proc.poll() is None
@@ -101,7 +103,10 @@ def test_startup_file_replays_and_exits_when_asked(tmp_path, router, session, co
     assert len(frames.wait_for(10, 3)) == 10
 
 
-def test_mimic_replay_gives_up_when_capture_replay_dies_under_it(router, session, start_service):
+@pytest.mark.parametrize("restarted", [False, True], ids=["gone", "restarted"])
+def test_mimic_replay_gives_up_when_capture_replay_dies_under_it(restarted, router, session, start_service):
+    """Killed, or killed and started again as `mimic up` restarts a child: the new instance knows
+    nothing of the replay, so the replay is as lost (before, its token kept the CLI waiting forever)."""
     import signal
     import subprocess
     import sys
@@ -116,6 +121,8 @@ def test_mimic_replay_gives_up_when_capture_replay_dies_under_it(router, session
         time.sleep(1.5)
         svc.proc.send_signal(signal.SIGKILL)
         started = time.monotonic()
+        if restarted:
+            start_service(*SERVICE)
         assert cli.wait(30) == 1
         out = cli.stdout.read()
         assert "capture-replay is gone" in out, out
