@@ -17,6 +17,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("output", help="the .skeleton file to write")
     parser.add_argument("--body", type=int, default=None, help="NTU input only: the bodyID to convert")
     args = parser.parse_args(argv)
+    if not args.output.endswith(".skeleton"):  # the only format written; another name would mislabel it
+        print(f"convert_recording: {args.output}: writes NTU RGB+D .skeleton files only; name the output *.skeleton",
+              file=sys.stderr)
+        return 2
     try:
         seq = read_recording(args.input, body=args.body)
         if abs(seq.rate_hz - NTU_RATE_HZ) > 0.01 * NTU_RATE_HZ:

@@ -33,3 +33,25 @@ class SolverError(MimicError):
 
 class RequestError(MimicError):
     """A request to a service (a query body) is invalid."""
+
+
+def reason(exc: Exception, limit: int = 3) -> str:
+    """One line saying what ``exc`` found wrong: for a pydantic ValidationError ``field: message (got
+    value); ...`` for its first ``limit`` faults (its own str() is a multi-line dump with links),
+    for anything else ``str(exc)``."""
+    errors = getattr(exc, "errors", None)
+    if not callable(errors) or not hasattr(exc, "error_count"):
+        return str(exc)
+    parts = []
+    for err in exc.errors(include_url=False)[:limit]:
+        where = ".".join(str(p) for p in err["loc"]) or "(value)"
+        got = err.get("input")
+        shown = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {_shown(got)})"
+        parts.append(f"{where}: {err['msg']}{shown}")
+    more = exc.error_count() - len(parts)
+    return "; ".join(parts) + (f" (+{more} more)" if more > 0 else "")
+
+
+def _shown(value: object, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -43,4 +43,5 @@ class ServiceSettings(BaseSettings):
     @classmethod
     def from_cli(cls: type[S], argv: list[str] | None = None) -> S:
         """Settings from CLI flags (``--speed-factor 2``) over env (``MIMIC_SPEED_FACTOR``) over defaults."""
-        return cls(_cli_parse_args=argv if argv is not None else True, _cli_prog_name=cls.__module__)
+        prog = f"python -m {cls.__module__.removesuffix('.contract')}"  # how a service is run, not where its settings live
+        return cls(_cli_parse_args=argv if argv is not None else True, _cli_prog_name=prog)

@@ -278,6 +278,7 @@ def run(args: argparse.Namespace) -> int:
                 return 2
             rec = Recorder(session, keys)
             summaries: dict[str, dict] = {}
+            interrupted = None
             try:
                 for clip, name in zip(args.clips, clip_folders(args.clips)):
                     try:
@@ -286,6 +287,14 @@ def run(args: argparse.Namespace) -> int:
                         rec.end()
                         print(f"{clip}: failed: {exc}")
                         continue
+                    except KeyboardInterrupt:  # Ctrl-C: stop this clip's replay, keep what the clips before it made
+                        interrupted = clip
+                        rec.end()
+                        try:
+                            request(session, keys, "capture-replay", "stop", {})
+                        except MimicError:
+                            pass  # the stack is going away too
+                        break
                     if supervisor is not None:
                         dead = [c.name for c in supervisor.children if c.proc is None or c.proc.poll() is not None]
                         if dead:
@@ -296,7 +305,14 @@ def run(args: argparse.Namespace) -> int:
         for name, s in summaries.items():
             print(_line(name, s))
         _write_batch(out, summaries, args)
+        if interrupted is not None:
+            print(f"mimic imitate: stopped (Ctrl-C) during {interrupted}; its folder holds the log so far (run.mcap), "
+                  "no report; the clips before it are complete")
+            return 130
         return 0 if len(summaries) == len(args.clips) else 1
+    except KeyboardInterrupt:  # while the stack starts or the report is written
+        print("mimic imitate: stopped (Ctrl-C)")
+        return 130
     finally:
         if supervisor is not None:
             supervisor.stop()

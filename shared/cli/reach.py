@@ -18,7 +18,7 @@ import zenoh
 
 from shared import codec
 from shared.cli.busclient import open_client
-from shared.errors import DecodeError
+from shared.errors import DecodeError, reason
 from shared.keys import Keys
 from shared.messages import GoalStatus, JointWaypoints, ReachGoal, RobotState
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         goal = ReachGoal.build(source="mimic-cli", goal_id=goal_id, position_base=tuple(target.tolist()),
                                tolerance_m=args.tolerance)
     except ValueError as exc:
-        print(f"mimic reach: invalid goal: {exc}")
+        print(f"mimic reach: invalid goal: {reason(exc)}")
         return REJECTED
     with open_client(args.router) as session:
         missing = [s for s in NEEDED if not _alive(session, keys, s)]

@@ -227,3 +227,22 @@ def test_a_decode_error_names_the_field_and_shows_the_value():
     obj["tracking"] = ("tracked",) * 24 + ("lost",)
     with pytest.raises(DecodeError, match=r"tracking\.24: .*'tracked'.*\(got 'lost'\)"):
         codec.decode(_payload(obj), SkeletonFrame)
+
+
+def test_reason_puts_a_validation_error_on_one_line_with_the_field_and_value():
+    """What services reply and the CLI prints for invalid options: pydantic's own str() is a
+    multi-line dump with documentation links."""
+    from pydantic import ValidationError
+
+    from services.capture_replay.contract import ReplayOptions
+    from shared.errors import reason
+    from shared.messages import ReachGoal
+
+    with pytest.raises(ValidationError) as err:
+        ReachGoal.build(goal_id="g", position_base=(0.4, float("nan"), 0.3))
+    assert reason(err.value) == "position_base.1: Input should be a finite number (got nan)"
+    with pytest.raises(ValidationError) as err:
+        ReplayOptions.model_validate({"path": "x", "timing": {"speed": 0, "loop": "x"}, "seed": "a", "body": "b"})
+    text = reason(err.value)
+    assert "\n" not in text and "timing.speed" in text and "(+" in text and "more)" in text, text
+    assert reason(ValueError("plain words")) == "plain words"

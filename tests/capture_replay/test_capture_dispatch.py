@@ -74,3 +74,11 @@ def test_convert_reports_a_broken_input_and_fails(tmp_path, capsys):
     bad.write_text("2\n1\n")
     assert _convert_main()([str(bad), str(tmp_path / "o.skeleton")]) == 2
     assert "line" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["walk.bvh", "walk.c3d", "walk"])
+def test_convert_refuses_an_output_it_would_mislabel(tmp_path, capsys, name):
+    """It writes NTU .skeleton text only: a .bvh or .c3d name would hold a file no reader takes as such."""
+    out = tmp_path / name
+    assert _convert_main()(["deepmimic:walk", str(out)]) == 2
+    assert not out.exists() and ".skeleton" in capsys.readouterr().err
