@@ -334,6 +334,11 @@ class Node:
             except MimicError as exc:
                 self.reject(key, str(exc))
                 json_reply(query, {"ok": False, "error": str(exc)}, key)
+            finally:
+                # the query's final reply goes out when it is dropped; an exception handed over from
+                # another thread (simulation's jobs) keeps this frame, and so the query, in a reference
+                # cycle until the garbage collector runs: the refusal reached the caller at its timeout
+                query.drop()
 
         self._declare_query(key, on_query)
 

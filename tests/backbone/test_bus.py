@@ -13,6 +13,7 @@ from conftest import query_json
 from shared import codec
 from shared.bus import Node, open_session
 from shared.contract import Contract, Port
+from shared.errors import MimicError
 from shared.messages import FootContacts, LocomotionCommand
 from shared.settings import ServiceSettings
 
@@ -150,6 +151,34 @@ def test_requests_reply_json_and_bad_bodies_are_rejected(router, session):
         assert b"not JSON" in reply
         assert query_json(session, "mimic/service/probe/health")["rejected"] == {"mimic/service/probe/echo": 1}
     finally:
+        node.close()
+        s.close()
+
+
+def test_a_refusal_ends_the_query_even_while_its_exception_lives_on(router, session):
+    """The query's final reply goes out when the query is dropped. An exception that outlives the
+    request (simulation hands its jobs' errors over through a future: a reference cycle through
+    the traceback, freed only by the garbage collector) kept the request's frame, so the query,
+    alive: the caller got the refusal at its timeout (10-30 s under mimic up). Node.request drops
+    the query once it has replied."""
+    kept: list[Exception] = []
+
+    def refuse(body):
+        exc = MimicError("refused on purpose")
+        kept.append(exc)  # its traceback holds the request's frame for the rest of the test
+        raise exc
+
+    s, node = _node(router)
+    try:
+        node.request("echo", refuse)
+        time.sleep(0.2)
+        asked = time.monotonic()
+        replies = list(session.get("mimic/service/probe/echo", payload=b"{}", timeout=20))
+        waited = time.monotonic() - asked
+        assert [json.loads(r.ok.payload.to_bytes()) for r in replies] == [{"ok": False, "error": "refused on purpose"}]
+        assert waited < 10.0, f"the query ended only after {waited:.1f} s"
+    finally:
+        kept.clear()
         node.close()
         s.close()
 
