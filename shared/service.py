@@ -6,6 +6,8 @@ import contextlib
 import logging
 from collections.abc import Iterator
 
+import zenoh
+
 from shared.bus import Node, open_session
 from shared.contract import Contract
 from shared.lifeline import die_with_parent
@@ -30,7 +32,13 @@ def service_node(contract: Contract, settings: ServiceSettings, *, signals: bool
     if signals:  # started by mimic up: stop when it ends, however it ends, also while still connecting
         die_with_parent()
     scheduling = set_realtime(settings.realtime_priority, contract.name)
-    with open_session(settings) as session:
+    try:
+        session = open_session(settings)
+    except zenoh.ZError as exc:  # no router there: one line, not a traceback (mimic up restarts it with back-off)
+        logging.getLogger(f"mimic.{contract.name}").error(
+            "no zenoh router at %s (%s); exiting", settings.router, str(exc).split(" at /", 1)[0].strip())
+        raise SystemExit(1) from None
+    with session:
         node = Node(session, contract, settings)
         node.scheduling = scheduling
         node.freeze_gc_on_ready = True  # Node.ready: start-up's objects leave the garbage collector's reach

@@ -1,6 +1,7 @@
 """The ``msgpack`` codec plugin for the zenoh command line (PyPI ``zenoh-cli``).
 
-Registered as entry points ``zenoh_cli.codecs.decoders``/``encoders`` named ``msgpack``:
+Registered as entry points ``zenoh_cli.codecs.decoders``/``encoders`` named ``msgpack`` (``decoder``,
+``cli_encoder``: ``encoder`` that ends the command with one line on a bad value):
 ``zenoh subscribe -k 'mimic/**' --decoder msgpack`` prints each message as one JSON line, and
 ``zenoh put -k mimic/jaco2/goal --encoder msgpack -v '{"goal_id": "g1", "position_base": [0.4, 0.1, 0.3]}'``
 publishes a valid message. The model is chosen by the key (any root); a JSON value without a
@@ -45,3 +46,14 @@ def encoder(key: str, value: str) -> bytes:
         raise DecodeError(f"{model.SCHEMA} is a JSON object of fields, got {type(fields).__name__}")
     header = fields.pop("header", None) or model.make_header(source="zenoh-cli").model_dump()
     return codec.encode(codec.validate({"header": header, **fields}, model))
+
+
+def cli_encoder(key: str, value: str) -> bytes:
+    """``encoder`` as the ``zenoh`` command calls it: a value that is not a valid message ends the
+    command with one line saying why (exit 1), not a traceback."""
+    try:
+        return encoder(key, value)
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"msgpack encoder: {key}: the value is not JSON ({exc})") from None
+    except DecodeError as exc:
+        raise SystemExit(f"msgpack encoder: {key}: {exc}") from None

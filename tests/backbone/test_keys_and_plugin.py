@@ -67,3 +67,18 @@ def test_encoder_works_under_any_root_and_refuses_bad_fields():
 
 def test_every_topic_model_is_registered_once():
     assert len(set(TOPICS)) == len(TOPICS)
+
+
+def test_the_cli_encoder_ends_the_command_with_one_line_on_a_bad_value():
+    """What `zenoh put --encoder msgpack` runs (the entry point): a NaN, a missing field or text that
+    is not JSON ends it with the reason (SystemExit: one line on stderr, exit 1), not a traceback."""
+    from importlib.metadata import entry_points
+
+    plugin = next(e for e in entry_points(group="zenoh_cli.codecs.encoders") if e.name == "msgpack").load()
+    assert plugin is zenoh_plugin.cli_encoder
+    assert codec.decode(plugin("mimic/jaco2/goal", '{"goal_id": "g", "position_base": [0.4, 0.1, 0.3]}'), ReachGoal)
+    for value, says in (('{"goal_id": "g", "position_base": [NaN, 0.1, 0.3]}', "finite"),
+                        ('{"position_base": [0.4, 0.1, 0.3]}', "goal_id"), ("{goal", "not JSON")):
+        with pytest.raises(SystemExit) as stop:
+            plugin("mimic/jaco2/goal", value)
+        assert says in str(stop.value.code) and "\n" not in str(stop.value.code), stop.value.code

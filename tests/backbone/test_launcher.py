@@ -215,3 +215,13 @@ def test_die_with_parent_ignores_a_process_not_started_by_a_launcher_or_a_garble
     assert die_with_parent({}) is False
     env = {PARENT_ENV: "not-a-pid"}
     assert die_with_parent(env) is False and PARENT_ENV not in env  # taken out: children do not inherit it
+
+
+def test_a_service_with_no_router_says_so_in_one_line_and_exits_1():
+    """Started against an endpoint where nothing listens (a router not up yet, a typo): one log line
+    naming the endpoint, no traceback, exit 1; mimic up then restarts it with back-off."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    done = subprocess.run([sys.executable, "-m", "services.evaluation", "--router", endpoint], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1, done
+    assert f"no zenoh router at {endpoint}" in done.stderr and "Traceback" not in done.stderr, done.stderr
