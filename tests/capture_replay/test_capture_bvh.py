@@ -198,6 +198,17 @@ def test_joints_the_file_lacks_are_synthesised_and_marked_inferred(tmp_path):
     assert (seq.tracking[:, J["KneeLeft"]] == TrackingState.TRACKED).all()
 
 
+def test_a_file_without_a_head_joint_finds_its_vertical_from_the_neck(tmp_path):
+    """"Head" renamed: the vertical comes from root -> neck, so every joint but the head reads as with
+    it (before, the node farthest from the root, a T-pose hand, was taken as up and the file was
+    refused with "hips and shoulders coincide")."""
+    assert "JOINT Head" in HIERARCHY
+    ref = read_bvh(_write(tmp_path, ROWS))
+    seq = read_bvh(_write(tmp_path, ROWS, name="skull.bvh", hierarchy=HIERARCHY.replace("JOINT Head", "JOINT Skull")))
+    keep = [J[n] for n in ("SpineBase", "SpineShoulder", "ShoulderLeft", "WristRight", "KneeLeft", "FootRight")]
+    np.testing.assert_allclose(seq.positions[:, keep], ref.positions[:, keep], atol=1e-9)
+
+
 def test_an_explicit_unit_overrides_auto(tmp_path):
     seq = read_bvh(_write(tmp_path, ROWS), unit="mm")
     p = seq.positions[0]

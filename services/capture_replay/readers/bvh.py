@@ -76,11 +76,16 @@ def _mapping_lists() -> tuple[dict[str, list[str]], dict[str, list[str]]]:
 
 
 def rest_up(bvh: Bvh) -> np.ndarray:
-    """The file's vertical: the coordinate axis nearest the rest pose's root -> head (or highest node) direction."""
+    """The file's vertical: the coordinate axis nearest the rest pose's root -> head direction; without
+    a head joint root -> neck (or upper spine, _CENTRE's names), and only then the node farthest from
+    the root (in a T-pose that is a hand: sideways, which once made a file without "Head" read as
+    "hips and shoulders coincide")."""
     rest = forward_kinematics(bvh, rest=True)[0]
     names = [_key(j.name) for j in bvh.joints]
-    top = rest[names.index("head")] if "head" in names else rest[int(np.argmax(np.abs(rest - rest[0]).sum(axis=1)))]
-    return dominant_axis(top - rest[0])
+    for candidate in ["head", *_CENTRE["SpineShoulder"], *_CENTRE["SpineMid"]]:
+        if candidate in names and np.linalg.norm(rest[names.index(candidate)] - rest[0]) > 0:
+            return dominant_axis(rest[names.index(candidate)] - rest[0])
+    return dominant_axis(rest[int(np.argmax(np.abs(rest - rest[0]).sum(axis=1)))] - rest[0])
 
 
 def choose_unit(bvh: Bvh) -> str:
