@@ -138,3 +138,18 @@ def test_a_file_that_is_not_c3d_is_rejected(tmp_path):
     with pytest.raises(RecordingError) as err:
         read_recording(path)
     assert err.value.path == str(path) and "not a readable C3D" in err.value.what
+
+
+def test_a_file_cut_short_is_refused_naming_the_first_missing_frame(tmp_path):
+    """ezc3d reads the frames a cut-off file still holds as if they were all; the header's frame
+    range says how many there should be. The whole file still reads."""
+    whole = _write(tmp_path, frames=200)
+    assert len(read_c3d(whole)) == 200
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError) as err:
+        read_recording(cut)
+    assert err.value.path == str(cut) and err.value.where.startswith("frame ") and "of the 200 frames" in err.value.what
+    got = int(err.value.where.split()[1]) - 1
+    assert 0 < got < 200

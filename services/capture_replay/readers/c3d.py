@@ -18,10 +18,15 @@ the joints that need the marker are NOT_TRACKED in that frame and hold the neare
 position (the first valid one before it is seen), the way the Kinect SDK holds a lost joint;
 infinite values are rejected. Up is the axis from the pelvis to the head markers; the lab floor is
 its origin (VICON calibrates the origin on the floor); the subject is placed facing the sensor.
+
+A file shorter than its header says (a copy cut off) is refused: ezc3d reads the frames that are
+there and reports that many as if the file were whole, so the header's own frame range (words 4-5,
+in the byte order its parameter section names) is read here and compared with what ezc3d got.
 """
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +39,24 @@ UNIT_M = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 MARKERS = ("LFHD", "RFHD", "LBHD", "RBHD", "C7", "CLAV", "T10", "STRN", "LASI", "RASI") + tuple(
     s + m for s in "LR" for m in ("SHO", "ELB", "WRA", "WRB", "FIN", "KNE", "ANK", "TOE")
 )
+
+
+def _header_frames(path: Path) -> int | None:
+    """The frame count the C3D header announces (last - first + 1), None when it cannot say (a
+    header cut short, an unknown processor byte, a count past the 16-bit fields: the parameters hold it)."""
+    with open(path, "rb") as f:
+        head = f.read(512)
+        if len(head) < 512 or head[0] < 2:
+            return None
+        f.seek((head[0] - 1) * 512)
+        params = f.read(4)
+    if len(params) < 4 or params[3] not in (84, 85, 86):
+        return None
+    order = ">" if params[3] == 86 else "<"  # 84 Intel, 85 DEC (both little-endian integers), 86 MIPS
+    first, last = struct.unpack_from(f"{order}HH", head, 6)
+    if last >= 65535 or last < first:
+        return None
+    return last - first + 1
 
 
 def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
@@ -49,6 +72,11 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
     units = [str(u).strip().lower() for u in point.get("UNITS", {}).get("value", [])] or ["mm"]
     if units[0] not in UNIT_M:
         raise RecordingError(path, "POINT:UNITS", f"unit {units[0]!r} unknown; expected one of {sorted(UNIT_M)}")
+    announced = _header_frames(path)
+    got = int(np.shape(c3d["data"]["points"])[2])
+    if announced is not None and got < announced:
+        raise RecordingError(path, f"frame {got + 1}", f"the file ends after {got} of the {announced} frames its "
+                             "header announces (cut off?)")
     rate = float(c3d["header"]["points"]["frame_rate"])
     if not rate > 0:
         raise RecordingError(path, "header", f"point frame rate must be > 0 Hz, got {rate}")
