@@ -51,9 +51,11 @@ class BalanceSettings:
     the gait holds them (target rate 0: they move only as far as the feet, CoM and torso tasks
     need), ramped back to 1 over leg_blend_s; place_leg_weight while the free foot is set flat and
     lowered (FLATTEN, LOWER), hold_leg_weight in the other held phases (shift, lift, walking).
-    While walking the knees' target is the stand pose's bend (0.7 rad), not their rate 0: a walk
-    that began on straight knees kept the stance knee straight, singular, and fell (with
-    GaitSettings.max_com_height_m; README, balance-control).
+    While walking the knees' target is the stand pose's bend (0.7 rad), not their rate 0, and on
+    (or shifting onto) one leg its knee's target is at least that: on straight knees (a person
+    standing straight) a walk kept the stance knee straight, singular, and fell, and so did a
+    one-leg stand (with QpSettings.knee_min_rad and GaitSettings.max_com_height_m; README,
+    balance-control).
     Why 0.2 (was 0.1 for all): the held legs bend less for the torso-tilt and CoM tasks, so they
     stay nearer the person's (measured, scripts/bench_imitation_inprocess.py --tilt on --no-bypass,
     noise seeds 0, 1, 2, 0 falls: double-support WBF/LLF walk +.002-.003/+.004-.005, punch
@@ -725,6 +727,11 @@ class BalanceController:
         if plan.phase == Phase.WALK:
             rates[self._arms] = np.clip(rates[self._arms], -s.walk_arm_speed, s.walk_arm_speed)
             rates[self._knees] = qp.target_rates(self._walk_posture, s.target_gain)[self._knees]
+        side = self.machine.side if plan.phase not in (Phase.DOUBLE, Phase.WALK) else None
+        if side is not None:  # on (or shifting onto) one leg: its knee bent at least as in the stand pose
+            k = self._knees[0 if side == "left" else 1]
+            if self.targets[k] < self._walk_posture[k]:
+                rates[k] = qp.target_rates(self._walk_posture, s.target_gain)[k]
         tasks: list[Task] = []
         jcom = qp.com_jacobian()
         com = qp.com()

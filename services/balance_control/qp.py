@@ -187,6 +187,11 @@ class QpSettings:
         lowered WBF on punch and brought the CoM to or past the polygon edge on kick/dance_a
         (scripts/bench_imitation_inprocess.py, noise seeds 0-2; 0.8 fell on punch).
     limit_margin_rad: joint limits are kept this far inside the model's range [rad].
+    knee_min_rad: the knees bend at least this much [rad] (their lower bound, so also the least
+        knee target): a straight knee is a singular leg, where the CoM's height and the foot's
+        distance no longer move with it. A person standing straight maps to straight knees; on
+        them the NAO lost a foot's contact for 90 ms when it straightened, and fell standing on one
+        leg (synthetic BVH stand and one-leg stand, README balance-control).
     solver: back end, see solver.SOLVERS ("osqp" by default).
     eps: OSQP absolute and relative tolerance (1e-4 is 1.5x fewer iterations but leaves errors of
         0.1-0.4 rad/s along the QP's low-curvature directions in the flatten phase; 1e-5: < 0.06).
@@ -202,6 +207,7 @@ class QpSettings:
     leg_velocity_scale: float | None = 0.6
     upper_velocity_scale: float | None = None
     limit_margin_rad: float = 0.005
+    knee_min_rad: float = 0.4
     solver: str = "osqp"
     eps: float = 1e-5
     warm_start: bool = True
@@ -245,6 +251,8 @@ class WholeBodyQp:
         m = settings.limit_margin_rad
         self.qmin = np.array([lim[n][0] for n in NAO_JOINTS]) + m
         self.qmax = np.array([lim[n][1] for n in NAO_JOINTS]) - m
+        knees = [NAO_JOINTS.index(n) for n in ("LKneePitch", "RKneePitch")]
+        self.qmin[knees] = np.maximum(self.qmin[knees], settings.knee_min_rad)  # out of the straight leg's singularity
         leg = np.array([any(k in n for k in ("Hip", "Knee", "Ankle")) for n in NAO_JOINTS])
         scale = np.where(leg, settings.leg_velocity_scale or settings.velocity_scale,
                          settings.upper_velocity_scale or settings.velocity_scale)

@@ -290,9 +290,38 @@ def test_a_walk_from_straight_legs_bends_the_knees_and_walks_without_falling() -
 
     periods, _, ctrl = run(20.0, targets=lambda t: straight, walks_at={2.5: WalkCommand(0.3, 0.0, 0.0)}, until=until)
     assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
-    assert knees_at_start and knees_at_start[0] < 0.2, f"the knees were not straight when the walk began: {knees_at_start}"
+    # as straight as the QP lets them be (QpSettings.knee_min_rad 0.4; the stand pose's are 0.7)
+    assert knees_at_start and knees_at_start[0] < 0.45, f"the knees were not straightened before the walk: {knees_at_start}"
     assert periods[-1].out.diagnostics.phase == "double" and ctrl.gait is None, "the walk did not end"
     (p0, yaw0), (p1, _) = feet_frame(run(0.01)[0][0]), feet_frame(periods[-1])
     c, s_ = math.cos(yaw0), math.sin(yaw0)
     moved = np.array([[c, s_], [-s_, c]]) @ (p1 - p0)
     assert float(np.linalg.norm(moved - np.array([0.3, 0.0]))) <= 0.015 + 0.03, f"moved {moved.round(4)}"
+
+
+# what motion-mapping sends for a person standing straight: hips and knees at 0 (it maps no ankles)
+STRAIGHT = stand_with(**{f"{s}{j}": -stand_pose()[f"{s}{j}"] for s in "LR" for j in ("HipPitch", "KneePitch")})
+
+
+@pytest.mark.parametrize("side", [None, *SIDES], ids=["double", "on-left", "on-right"])
+def test_straight_leg_targets_keep_the_knees_bent_and_both_stands_hold(side: str | None) -> None:
+    """A person standing straight maps to straight knees. The QP keeps them bent at least
+    QpSettings.knee_min_rad, and the knee of a leg the robot stands (or shifts onto) alone at least
+    the stand pose's: on straight knees (singular legs) the NAO fell ~3 s into a one-leg stand (a
+    BVH person lifting a leg, thigh forward and knee bent, as here from 2 s on)."""
+    free = None if side is None else ("R" if side == "left" else "L")
+
+    def goal(t: float) -> dict[str, float]:
+        if free is None or t < 2.0:
+            return STRAIGHT
+        return {**STRAIGHT, free + "HipPitch": -0.87, free + "KneePitch": 1.05}
+
+    periods, _, _ = run(8.0, targets=goal, mode=lambda t: "double" if side is None or t < 2.0 else side)
+    assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
+    knees = [min(p.snap.positions[p.snap.names.index(k)] for k in ("LKneePitch", "RKneePitch")) for p in periods[100:]]
+    assert min(knees) >= 0.35, f"a knee went to {min(knees):.3f} rad"
+    on = SIDES if side is None else (side,)
+    late = periods[450:]  # single support is reached by 4.5 s
+    assert all(all(getattr(p.snap, f"contact_{s}") for s in on) for p in late), "a supporting foot lost its contact"
+    inside = [signed_distance_inside(p.snap.support_polygon_world, p.snap.com_world) for p in late]
+    assert min(inside) > 0.003, f"physical CoM {min(inside):.4f} m inside the support"
