@@ -328,7 +328,7 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         s["episodes"] += 1
         s["returns"].append(float(ep["reward"].sum()))
         s["train_s"] += time.perf_counter() - t0
-        bar.update(len(ep["action"]))
+        bar.update(min(len(ep["action"]), max(0, config.steps - bar.n)))  # whole episodes: the last may run past --steps
         if s["steps"] >= s["next_eval"] or s["steps"] >= config.steps:
             s["next_eval"] += config.eval_every
             row = log_eval(eval_env, agent, config, horizon, s, out_dir)

@@ -28,6 +28,7 @@ import zenoh  # noqa: E402
 
 from shared import codec  # noqa: E402
 from shared.cli.busclient import open_client, request  # noqa: E402
+from shared.cli.replay import check_options  # noqa: E402
 from shared.errors import DecodeError, MimicError  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.launcher import Supervisor  # noqa: E402
@@ -250,6 +251,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}{'-bypass' if args.bypass else ''}")
     supervisor = None
     router = args.router
+    for clip in args.clips:  # refused here, before a private stack is started for nothing
+        problem = check_options(replay_body(args, clip))
+        if problem is not None:
+            print(f"mimic imitate: invalid options for {clip}: {problem}")
+            return 2
     try:
         if args.use_running:
             running = set(NEEDED)
@@ -265,7 +271,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"started a private stack on {router}", flush=True)
         with open_client(router) as session:
             deadline = time.monotonic() + args.startup_timeout
-            while not set(NEEDED) <= _alive(session, keys):
+            told = False
+            while not set(NEEDED) <= (alive := _alive(session, keys)):
+                if not told and supervisor is None:  # a private stack's start is expected; a running one's gap is news
+                    print(f"waiting up to {args.startup_timeout:.0f} s for {', '.join(sorted(set(NEEDED) - alive))} "
+                          f"at {router}", flush=True)
+                    told = True
                 if time.monotonic() > deadline:
                     print(f"mimic imitate: services missing after {args.startup_timeout:.0f} s: "
                           f"{sorted(set(NEEDED) - _alive(session, keys))}")

@@ -17,7 +17,14 @@ from shared.recording import RecordingWriter
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("out", help="the .mcap file to write")
     p.add_argument("--topics", nargs="*", default=None, help=f"topics to record (default all): {' '.join(TOPICS)}")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--duration", type=_positive_s, default=None, help="stop after this many seconds (default: Ctrl-C)")
+
+
+def _positive_s(text: str) -> float:
+    value = float(text)
+    if not value > 0:  # also NaN
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from shared import codec
 from shared.cli.busclient import open_client, request
-from shared.errors import DecodeError, MimicError
+from shared.errors import DecodeError, MimicError, reason
 from shared.keys import Keys
 from shared.messages import ReplayStatus
 
@@ -39,6 +39,21 @@ def options(args: argparse.Namespace) -> dict:
     return body
 
 
+def check_options(body: dict, noise: dict | None = None) -> str | None:
+    """Why capture-replay would refuse ``body`` (its own model, checked here before any bus traffic),
+    or None; ``noise`` values are checked too when given without the noise model switched on."""
+    from services.capture_replay.contract import ReplayOptions  # noqa: PLC0415 - pydantic only
+    from services.capture_replay.noise import NoiseSettings  # noqa: PLC0415
+
+    try:
+        ReplayOptions.model_validate(body)
+        if noise:
+            NoiseSettings.model_validate(noise)
+    except ValueError as exc:
+        return reason(exc)
+    return None
+
+
 STATUS_SILENCE_S = 5.0
 
 
@@ -58,10 +73,15 @@ def run(args: argparse.Namespace) -> int:
         except DecodeError:
             pass  # a foreign publisher on the status key; not ours to judge
 
+    body = options(args)
+    problem = check_options(body, {"jitter_m": args.jitter_m, "leap_rate": args.leap_rate, "dropout_rate": args.dropout_rate})
+    if problem is not None:
+        print(f"mimic replay: invalid options: {problem}")
+        return 2
     with open_client(args.router) as session:
         sub = session.declare_subscriber(keys.topic("capture/status"), on_status)
         try:
-            result = request(session, keys, "capture-replay", "replay", options(args))
+            result = request(session, keys, "capture-replay", "replay", body)
         except MimicError as exc:
             print(f"mimic replay: {exc}")
             return 2

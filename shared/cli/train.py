@@ -15,7 +15,7 @@ TASKS = ("reach",)
 
 def add_reach_arguments(p: argparse.ArgumentParser) -> None:
     """Options of the reach training (shared with ``python -m services.policy_inference.train``)."""
-    p.add_argument("--steps", type=int, default=40_000, help="environment steps (default 40000)")
+    p.add_argument("--steps", type=int, default=40_000, help="environment steps (default 40000; whole episodes, so the last may end a few steps past it)")
     p.add_argument("--seed", type=int, default=0, help="seeds networks, exploration, goals (default 0)")
     p.add_argument("--out", default="runs/reach", help="run folder: logs, checkpoint, policy/, best/ (default runs/reach)")
     p.add_argument("--resume", action="store_true", help="continue the run in OUT from OUT/checkpoint.pt")

@@ -225,3 +225,18 @@ def test_a_service_with_no_router_says_so_in_one_line_and_exits_1():
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 1, done
     assert f"no zenoh router at {endpoint}" in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+def test_replay_and_imitate_refuse_invalid_options_before_any_bus_traffic():
+    """No router at the endpoint: the options' fault is named first (one line, exit 2), so a user
+    learns what is wrong without starting a stack (imitate would start a private one)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    for argv, says in ((["replay", "deepmimic:walk", "--speed", "0"], "timing.speed"),
+                       (["replay", "deepmimic:walk", "--jitter-m", "-1"], "jitter_m"),
+                       (["imitate", "walk", "--start", "3", "--stop", "1"], "stop_s"),
+                       (["imitate", "walk", "--noise-leap-rate", "2"], "leap_rate")):
+        done = subprocess.run([sys.executable, "-m", "shared.cli", *argv, "--router", endpoint], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, (argv, done.stdout, done.stderr)
+        assert "invalid options" in done.stdout and says in done.stdout and "Traceback" not in done.stderr, done.stdout
+        assert "started a private stack" not in done.stdout

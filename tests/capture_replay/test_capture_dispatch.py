@@ -82,3 +82,8 @@ def test_convert_refuses_an_output_it_would_mislabel(tmp_path, capsys, name):
     out = tmp_path / name
     assert _convert_main()(["deepmimic:walk", str(out)]) == 2
     assert not out.exists() and ".skeleton" in capsys.readouterr().err
+
+
+def test_a_body_for_a_deepmimic_clip_is_refused_as_for_other_single_subject_files():
+    with pytest.raises(RecordingError, match="one subject"):
+        read_recording("deepmimic:walk", body=2)

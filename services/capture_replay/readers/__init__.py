@@ -57,6 +57,8 @@ def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequ
     text = str(path)
     if text.startswith("deepmimic:") or (not Path(text).exists() and Path(text).suffix == "" and text in available_clips()):
         name, *options = text.removeprefix("deepmimic:").split(":")
+        if body is not None:
+            raise RecordingError(text, "file", f"a DeepMimic clip holds one subject; body= applies to {sorted(MULTI_BODY_READERS)} files")
         return read_deepmimic(deepmimic_clip(name), cycles=_cycles_option(text, options))
     path = Path(path)
     suffix = path.suffix.lower()
