@@ -220,3 +220,22 @@ def test_fig13_draws_the_mapping_at_the_naos_joint_speeds_when_given(run, tmp_pa
     plain = imread(similarity_figure(tmp_path / "plain.png", tl, wbf, llf, "t"))
     drawn = imread(similarity_figure(tmp_path / "ceiling.png", tl, wbf, llf, "t", (wbf - 0.1, llf - 0.1)))
     assert plain.shape == drawn.shape and np.abs(plain - drawn).max() > 0.1  # the dashed pair and its legend
+
+
+def test_a_rebuild_in_the_run_folder_keeps_what_the_run_added_from_the_services_health(tmp_path):
+    """mimic imitate adds balance-control's counters and the mapping from health at the run's end (they
+    are not in the log); rebuilt in place the report keeps them, rebuilt elsewhere it has none."""
+    import json
+
+    synth.synth_run(tmp_path / "run.mcap", similarity=False)
+    out = tmp_path / "out"
+    first = write_report(tmp_path / "run.mcap", out).summary
+    assert "mapping" not in first
+    added = {"messages_logged": 1234, "mapping": {"method": "ga_lvvj"}, "balance_control": {"steps": 9},
+             "balance_control_this_clip": {"steps": 5}}
+    (out / "summary.json").write_text(json.dumps({**first, **added, "falls": 99}))
+    again = write_report(tmp_path / "run.mcap", out).summary
+    assert {k: again[k] for k in added} == added and again["falls"] == first["falls"]  # computed fields are recomputed
+    assert json.loads((out / "summary.json").read_text())["mapping"] == {"method": "ga_lvvj"}
+    elsewhere = write_report(tmp_path / "run.mcap", tmp_path / "other").summary
+    assert not set(added) & set(elsewhere)

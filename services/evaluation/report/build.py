@@ -68,6 +68,20 @@ def _report_md(summary: dict, table_md: str, figures: dict[str, Path]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: what `mimic imitate` adds to summary.json from the services' health at the run's end: not in the log
+RUN_TIME_FIELDS = ("messages_logged", "balance_control", "balance_control_this_clip", "mapping")
+
+
+def _run_time_fields(path: Path) -> dict:
+    """RUN_TIME_FIELDS of an earlier summary.json at ``path``: a report rebuilt in the run's folder keeps
+    them (a rebuild elsewhere, or of a log recorded by `mimic record`, has none to keep)."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {k: old[k] for k in RUN_TIME_FIELDS if isinstance(old, dict) and k in old}
+
+
 def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings | None = None) -> Report:
     """Read ``log_path`` (a run's MCAP) and write the run folder ``out`` (created if needed).
 
@@ -75,6 +89,8 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
     similarity_joint_speeds.csv (when the log has targets: the mapping alone, and as the NAO's
     joint speeds let it be followed), joints.csv, modes.csv, com_margin.csv, falls.csv, latency.csv, gaps.csv,
     joint_errors.csv, joint_errors.md, the figures (figures.FIGURES) and, if asked, video.mp4.
+
+    A summary.json already in ``out`` (the run's own) lends its RUN_TIME_FIELDS to the new one.
 
     Raises:
         RecordingError: the log cannot be read or holds no run topic.
@@ -119,6 +135,7 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
 
         files["video.mp4"] = write_video(run, out / "video.mp4", max_frames=settings.video_frames, size=settings.video_size)
     summary["files"] = sorted(files) + ["summary.json", "report.md"]
+    summary.update(_run_time_fields(out / "summary.json"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "report.md").write_text(_report_md(summary, table_md, figures))
     files["summary.json"], files["report.md"] = out / "summary.json", out / "report.md"

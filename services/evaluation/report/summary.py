@@ -102,6 +102,8 @@ def build_summary(run: RunLog, tl: Timeline, sim: FrameSimilarity, sim_targets: 
         "run": run.path.name,
         "frames": len(tl),
         "duration_s": _num(tl.time_s[-1] - tl.time_s[0]) if len(tl) else 0.0,
+        # the joint-error table's phases (mode-switch frames apart as "*", seed 2 Table 1); the similarity
+        # means take every frame in its mode's phase and count them in similarity.<phase>.frames
         "frames_per_phase": {p: int(np.sum(tl.table_phase == p)) for p in PHASES + ("*",)},
         "falls": len(fall_rows),
         "fall_times_s": [round(f.time_s, 3) for f in fall_rows],
