@@ -49,6 +49,8 @@ _EULER_COLS = np.array([_T[j] for j in euler.JOINTS])
 CIRCLE_JOINTS = ("LShoulderPitch", "LElbowYaw", "RShoulderPitch", "RElbowYaw", "LHipRoll", "RHipRoll")
 _CIRCLE_COLS = np.array([_T[j] for j in CIRCLE_JOINTS])
 _MODE_PTS = np.array([JOINT_INDEX[p] for p in ("SpineBase", "HipLeft", "HipRight", "FootLeft", "FootRight")])
+_UPRIGHT_PTS = np.array([JOINT_INDEX[p] for p in ("SpineBase", "HipLeft", "HipRight", "KneeLeft", "KneeRight", "AnkleLeft",
+                                                   "AnkleRight", "FootLeft", "FootRight")])
 #: chains read in upper_frame's blended frame, and the lower-torso points that frame then needs too
 _REFRAMED = ("left_arm", "right_arm", "head")
 _LOWER_TORSO_PTS = [JOINT_INDEX[p] for p in ("SpineBase", "SpineMid", "HipLeft", "HipRight")]
@@ -223,6 +225,22 @@ class MotionMapper:
             ok &= np.asarray(tracking) >= self.settings.min_tracking
         return ok
 
+    def _pelvis_ratio(self, positions: np.ndarray, point_ok: np.ndarray) -> float | None:
+        """SpineBase's height above the lower foot over the mean leg length (hip -> knee -> ankle), None
+        while a point it needs is not tracked (ModeSwitchSettings.down_ratio)."""
+        if not point_ok[_UPRIGHT_PTS].all():
+            return None
+        up = np.asarray(self.settings.up, dtype=float)
+        up = up / np.linalg.norm(up)
+        p = positions
+        legs = [np.linalg.norm(p[JOINT_INDEX["Hip" + s]] - p[JOINT_INDEX["Knee" + s]])
+                + np.linalg.norm(p[JOINT_INDEX["Knee" + s]] - p[JOINT_INDEX["Ankle" + s]]) for s in ("Left", "Right")]
+        length = 0.5 * (legs[0] + legs[1])
+        if length <= 0:
+            return None
+        feet = min(float(p[JOINT_INDEX["FootLeft"]] @ up), float(p[JOINT_INDEX["FootRight"]] @ up))
+        return (float(p[JOINT_INDEX["SpineBase"]] @ up) - feet) / length
+
     # -- the sequential part, shared by both paths -----------------------------------------------
     def _advance(self, raw, point_ok, positions, time_s, hands, contacts) -> FrameTargets:
         bad_pt = ~point_ok
@@ -246,7 +264,7 @@ class MotionMapper:
             step = self._loco.step(positions, time_s)
             up = np.asarray(self.settings.up, dtype=float)
             h = float(np.dot(positions[JOINT_INDEX["FootLeft"]] - positions[JOINT_INDEX["FootRight"]], up))
-            upd = self._modes.update(h, self._loco.feet_moved(positions), step, contacts)
+            upd = self._modes.update(h, self._loco.feet_moved(positions), step, contacts, self._pelvis_ratio(positions, point_ok))
             mode, change, legs_ok, legs_why = upd
         else:
             mode, change, legs_ok, legs_why = self._modes.mode, None, False, "feet or hips not tracked"

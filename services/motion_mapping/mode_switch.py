@@ -48,17 +48,26 @@ class ModeSwitchSettings:
     h0_small_m: h0' [m]: above it (in double support) the legs are not imitated.
     d0_small_m: d0' [m]: a foot moved this far since the loop began stops leg imitation.
     confirm_loops: consecutive motion loops that confirm a support change (seed: 3).
+    down_ratio: the person is down (lying, crawling, sitting on the floor, getting up) while their
+        pelvis stands less than this fraction of their leg length above the lower foot (``update``'s
+        pelvis_ratio; standing ~0.95, a one-leg kick ~0.9) for confirm_loops loops: then no switch to single support or
+        walking starts and one under way ends in double support. Not in the seeds, whose
+        demonstrators stand: following a person who lay down, the robot stood on one leg in a deep
+        squat and fell (DeepMimic getup_faceup, crawl). The legs are not imitated then either.
     """
 
     h0_m: float = 0.05
     h0_small_m: float = 0.02
     d0_small_m: float = 0.03
     confirm_loops: int = 3
+    down_ratio: float = 0.6
     locomotion: LocomotionSettings = LocomotionSettings()
 
     def __post_init__(self) -> None:
         if not (0 < self.h0_small_m < self.h0_m and self.d0_small_m > 0 and self.confirm_loops >= 1):
             raise ValueError(f"need 0 < h0_small_m < h0_m, d0_small_m > 0, confirm_loops >= 1; got {self}")
+        if not 0 <= self.down_ratio < 1:
+            raise ValueError(f"down_ratio must lie in [0, 1) (0: never down), got {self.down_ratio}")
 
 
 class ModeChange(NamedTuple):
@@ -100,6 +109,7 @@ class ModeSwitch:
         self.mode = SupportMode.DOUBLE
         self._run_side = 0  # +1 left foot up, -1 right foot up, 0 none: the side of the running count
         self._run = 0
+        self._down_run = 0  # consecutive loops with the person down (ModeSwitchSettings.down_ratio)
 
     def _set(self, mode: SupportMode, reason: str) -> ModeChange | None:
         if mode == self.mode:
@@ -114,9 +124,20 @@ class ModeSwitch:
         feet_moved_m: tuple[float, float] = (0.0, 0.0),
         step: LocomotionStep | None = None,
         contacts: tuple[bool, bool] | None = None,
+        pelvis_ratio: float | None = None,
     ) -> ModeUpdate:
-        """One motion loop: ``height_diff_m`` = left foot height - right foot height [m]."""
+        """One motion loop: ``height_diff_m`` = left foot height - right foot height [m];
+        ``pelvis_ratio``: the pelvis's height above the lower foot over the leg length (None: unknown)."""
         s = self.settings
+        low = pelvis_ratio is not None and pelvis_ratio < s.down_ratio
+        self._down_run = self._down_run + 1 if low else 0  # confirm_loops of them: a leaping error is one frame
+        if self._down_run >= s.confirm_loops:
+            self._run, self._run_side = 0, 0
+            change = None
+            why = f"the person is down: pelvis at {pelvis_ratio:.0%} of the leg length above the feet (< {s.down_ratio:.0%})"
+            if self.mode != SupportMode.DOUBLE:
+                change = self._set(SupportMode.DOUBLE, why)
+            return ModeUpdate(self.mode, change, False, why)
         if contacts is not None:
             return self._update_fsr(bool(contacts[0]), bool(contacts[1]), feet_moved_m, step)
         change = None

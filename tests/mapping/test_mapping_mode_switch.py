@@ -116,3 +116,34 @@ def test_without_fsrs_a_walking_step_in_single_support_does_not_walk():
         s.update(0.08)
     assert s.mode == SupportMode.SINGLE_RIGHT
     assert s.update(0.08, step=WALK_STEP).mode == SupportMode.SINGLE_RIGHT
+
+
+def test_a_person_who_is_down_neither_lifts_the_robot_onto_one_leg_nor_keeps_it_there():
+    """Lying, crawling, getting up: the feet's heights differ, but the pelvis is low (pelvis_ratio =
+    its height above the lower foot over the leg length; standing ~0.95). Then no switch to single
+    support starts, one under way ends, and the legs hold; one low frame (a leaping error) does nothing."""
+    s = ModeSwitch()
+    lying = [s.update(0.10, pelvis_ratio=0.2) for _ in range(6)]
+    assert all(u.mode == SupportMode.DOUBLE for u in lying)
+    assert all(not u.legs_enabled and "down" in u.legs_reason for u in lying[2:])  # from the confirm_loops-th loop
+    standing = [s.update(0.10, pelvis_ratio=0.95) for _ in range(3)]
+    assert standing[-1].mode == SupportMode.SINGLE_RIGHT and standing[-1].change is not None
+    assert s.update(0.10, pelvis_ratio=0.2).mode == SupportMode.SINGLE_RIGHT  # one low frame: nothing
+    s.update(0.10, pelvis_ratio=0.95)
+    down = [s.update(0.10, pelvis_ratio=0.3) for _ in range(3)]
+    assert down[-1].mode == SupportMode.DOUBLE and "the person is down" in down[-1].change.reason
+    assert ModeSwitch().update(0.0, pelvis_ratio=None).legs_enabled  # unknown (points not tracked): no guard
+
+
+def test_the_mapper_keeps_double_support_for_a_person_who_lies_down():
+    """DeepMimic getup_faceup starts lying on the back with the feet at different heights: seed 2's
+    rule alone switched to single support at 0.2 s; the pelvis guard keeps double support until the
+    person stands (its pelvis_ratio reaches 0.98 at the end)."""
+    from services.capture_replay.readers import read_recording
+    from services.motion_mapping.mapper import MotionMapper
+    from shared.robots.nao import joint_limits
+
+    out = MotionMapper(joint_limits()).map_sequence(read_recording("deepmimic:getup_faceup"))
+    first_single = next((t for t, c in out.changes if c.mode in (SupportMode.SINGLE_LEFT, SupportMode.SINGLE_RIGHT)), None)
+    assert first_single is None or first_single > 60, out.changes[:3]
+    assert not out.legs_enabled[2:30].any()  # held from the confirm_loops-th frame
