@@ -5,9 +5,10 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from pathlib import Path
 
 from services.capture_replay.contract import CONTRACT, ReplayOptions, Settings
-from services.capture_replay.readers import read_recording
+from services.capture_replay.readers import MULTI_BODY_READERS, read_recording
 from services.capture_replay.replayer import Emission, replay
 from shared.bus import Node
 from shared.errors import MimicError, RequestError, reason
@@ -40,6 +41,8 @@ class CaptureReplay:
             self._thread = threading.Thread(target=self._play, args=(seq, options, self._stop), daemon=True, name="replay")
             self._thread.start()
         return {"replay_id": options.replay_id, "frames": len(seq), "duration_s": seq.duration_s, "rate_hz": seq.rate_hz,
+                # the body read from a multi-body file (the reader's rule, or options.body); None for one-subject formats
+                "body_id": seq.body_id if Path(options.path).suffix.lower() in MULTI_BODY_READERS else None,
                 "instance": self.node.settings.instance}  # whose liveliness token `mimic replay` watches
 
     def stop(self) -> dict:

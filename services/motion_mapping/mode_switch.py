@@ -32,6 +32,11 @@ from typing import NamedTuple
 from services.motion_mapping.locomotion import LocomotionSettings, LocomotionStep
 
 
+#: how a hold of the legs because the person is down starts (ModeSwitchSettings.down_ratio); the run
+#: report tells it from the filter strategy's holds by it (JointTargets.held_chains "legs: ...")
+DOWN_REASON = "the person is down"
+
+
 class SupportMode(str, enum.Enum):
     """The robot's mode; SINGLE_LEFT = standing on the left foot (the right one lifted)."""
 
@@ -134,7 +139,7 @@ class ModeSwitch:
         if self._down_run >= s.confirm_loops:
             self._run, self._run_side = 0, 0
             change = None
-            why = f"the person is down: pelvis at {pelvis_ratio:.0%} of the leg length above the feet (< {s.down_ratio:.0%})"
+            why = f"{DOWN_REASON}: pelvis at {pelvis_ratio:.0%} of the leg length above the feet (< {s.down_ratio:.0%})"
             if self.mode != SupportMode.DOUBLE:
                 change = self._set(SupportMode.DOUBLE, why)
             return ModeUpdate(self.mode, change, False, why)

@@ -85,7 +85,9 @@ def run(args: argparse.Namespace) -> int:
         except MimicError as exc:
             print(f"mimic replay: {exc}")
             return 2
-        print(f"replaying {args.file}: {result['frames']} frames, {result['duration_s']:.2f} s at {result['rate_hz']:.1f} Hz (replay {result['replay_id']})")
+        body = f", body {result['body_id']}" if result.get("body_id") is not None else ""
+        print(f"replaying {args.file}: {result['frames']} frames, {result['duration_s']:.2f} s at {result['rate_hz']:.1f} Hz"
+              f"{body} (replay {result['replay_id']})")
         if args.no_wait:
             return 0
         try:

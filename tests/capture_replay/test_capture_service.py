@@ -38,6 +38,7 @@ def test_a_replayed_ntu_file_arrives_frame_by_frame_at_its_rate(tmp_path, sessio
     time.sleep(0.3)
     reply = query_json(session, "mimic/service/capture-replay/replay", {"path": str(path)})
     assert reply["ok"] and reply["result"]["frames"] == 30
+    assert reply["result"]["body_id"] == SkeletonSequence.from_positions(pos, 30.0).body_id  # the body it chose says so
     got = frames.wait_for(30, 10)
     msgs = [codec.decode(p, SkeletonFrame) for _, p, _ in got]
     assert [m.frame_index for m in msgs] == list(range(30))
@@ -71,7 +72,8 @@ def test_deepmimic_clip_replay_publishes_foot_contacts(session, start_service, c
     start_service(*SERVICE)
     contacts = collect("mimic/capture/contacts")
     time.sleep(0.3)
-    assert query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"speed": 5}})["ok"]
+    reply = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"speed": 5}})
+    assert reply["ok"] and reply["result"]["body_id"] is None  # one subject: no body to choose
     got = [codec.decode(p, FootContacts) for _, p, _ in contacts.wait_for(20, 10)]
     assert len(got) >= 20 and any(c.left for c in got) and any(c.right for c in got)
 

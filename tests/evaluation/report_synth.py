@@ -1,9 +1,9 @@
 """A scripted imitation run log for the run-report tests: known modes, latencies, errors, falls, similarity.
 
-Timeline (frame = motion loop, 30 Hz): 0-99 double; 100-109 double with the legs held by the
-filter; 110 -> right support (robot lifts its left foot at 115); 200 -> double (left foot down at
-203); 240-279 walking; 280-299 double; the robot is fallen in frames 285-290. Targets of frames
-60-62 are lost (3 seq numbers skipped). Before frame 0 the controller holds for HOLDS periods: commands
+Timeline (frame = motion loop, 30 Hz): 0-99 double (30-39 with the legs held because the person
+is down, which is no mode switch); 100-109 double with the legs held by the filter; 110 -> right
+support (robot lifts its left foot at 115); 200 -> double (left foot down at 203); 240-279
+walking; 280-299 double; the robot is fallen in frames 285-290. Targets of frames 60-62 are lost (3 seq numbers skipped). Before frame 0 the controller holds for HOLDS periods: commands
 and states whose origin is their own stamp (no capture frame). Everything a test checks is in ``Truth``.
 """
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from services.capture_replay.readers import read_recording
 from services.evaluation.similarity import LINKS
+from services.motion_mapping.mode_switch import DOWN_REASON
 from shared.messages import (
     FootContacts, Header, JointCommand, JointTargets, LocomotionCommand, Pose, RobotState, SimilarityReport, SkeletonFrame,
     SupportMode,
@@ -147,6 +148,8 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
             truth.human[i], truth.robot[i] = q_h, q_r
             lat = TARGET_OUTLIER[1] if i == TARGET_OUTLIER[0] else LAT["targets"]
             held = ("left_leg: filter",) if 100 <= i < 110 else ()
+            if 30 <= i < 40:  # motion-mapping holds the legs: the person is down (no mode switch)
+                held = (f"legs: {DOWN_REASON}: pelvis at 20% of the leg length above the feet (< 60%)",)
             w.write("nao/targets", JointTargets(
                 header=_header(JointTargets.SCHEMA, i, origin + lat, origin, "motion-mapping/0"), frame_index=i,
                 names=NAO_JOINTS, positions=tuple(q_h.tolist()), held_chains=held))

@@ -95,6 +95,7 @@ def test_table1_gives_each_spike_as_the_maximum_with_the_phase_it_happened_in(ru
 
 
 def test_the_table_phase_marks_the_filter_hold_and_the_switch_until_the_robot_contacts_match(run):
+    """Frames 30-39 hold the legs because the person is down: no mode switch, so "D", not "*"."""
     truth, _, out = run
     rows = _rows(out / "similarity.csv")
     got = {int(r["frame_index"]): r["phase"] for r in rows}
@@ -164,6 +165,10 @@ def test_without_the_persons_foot_contacts_no_switch_is_judged_and_the_report_sa
     assert s["mode_switches"] == 4 and s["false_mode_switches"] is None and s["assessed"] == 0
     md = (tmp_path / "out" / "report.md").read_text()
     assert "mode switches: 4 (none assessed: the log has no foot contacts of the person)." in md and "None" not in md
+    assert md.startswith("# Run out (run.mcap)")  # the clip's folder names the report, not the log's file name
+    margin = s["com_margin"]["all"]["min_m"]
+    assert f"CoM margin min [mm], the robot's CoM inside its support polygon (< 0: outside): " in md
+    assert f"all {1e3 * margin:.1f}." in md
 
 
 def test_the_comparison_table_lines_up_two_runs(run):

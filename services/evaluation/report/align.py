@@ -11,7 +11,8 @@ Alignment rules (the log is the only clock):
   not pass origin stamps on still gets the state just before the next frame's command).
 * Phases: "D" double support, "S" single support (mode left/right), "W" walking. The error
   table's phase adds "*", the mode-switch phase of seed 2 Table 1: frames whose legs the mapper's
-  filter holds while in double support, and frames after a change of support mode until the
+  filter holds while in double support (not those it holds because the person is down:
+  lying or crawling is no mode switch), and frames after a change of support mode until the
   robot's foot contacts match the new mode (at most ``max_switch_s``).
 """
 

@@ -46,12 +46,16 @@ class Report:
     files: dict[str, Path]
 
 
-def _report_md(summary: dict, table_md: str, figures: dict[str, Path]) -> str:
+def _report_md(summary: dict, table_md: str, figures: dict[str, Path], name: str) -> str:
     s = summary
-    lines = [f"# Run {s['run']}", "", f"{s['frames']} motion loops, {s['duration_s'] or 0:.2f} s; falls: {s['falls']}; "
+    margin = s["com_margin"]
+    mm = {p: margin[p]["min_m"] for p in ("D", "S", "W", "all")}
+    margins = ", ".join(f"{p} {'–' if v is None else f'{1e3 * v:.1f}'}" for p, v in mm.items())
+    lines = [f"# Run {name} ({s['run']})", "", f"{s['frames']} motion loops, {s['duration_s'] or 0:.2f} s; falls: {s['falls']}; "
              f"mode switches: {s['mode_switches']} " + (f"({s['false_mode_switches']} false of {s.get('assessed')} assessed)."
                                                          if s.get("false_mode_switches") is not None else
                                                          "(none assessed: the log has no foot contacts of the person)."), "",
+             f"CoM margin min [mm], the robot's CoM inside its support polygon (< 0: outside): {margins}.", "",
              "| phase | frames | WBF mean | WBF min | LLF mean | LLF min |", "|---|---|---|---|---|---|"]
     for label, sim in (("robot", s["similarity"]), ("mapping only", s.get("similarity_targets")),
                        ("mapping at the NAO's joint speeds", s.get("similarity_at_joint_speeds"))):
@@ -137,7 +141,7 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
     summary["files"] = sorted(files) + ["summary.json", "report.md"]
     summary.update(_run_time_fields(out / "summary.json"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out / "report.md").write_text(_report_md(summary, table_md, figures))
+    (out / "report.md").write_text(_report_md(summary, table_md, figures, out.resolve().name))
     files["summary.json"], files["report.md"] = out / "summary.json", out / "report.md"
     return Report(summary, files)
 
