@@ -55,10 +55,10 @@ class ModeSwitchSettings:
     confirm_loops: consecutive motion loops that confirm a support change (seed: 3).
     down_ratio: the person is down (lying, crawling, sitting on the floor, getting up) while their
         pelvis stands less than this fraction of their leg length above the lower foot (``update``'s
-        pelvis_ratio; standing ~0.95, a one-leg kick ~0.9) for confirm_loops loops: then no switch to single support or
-        walking starts and one under way ends in double support. Not in the seeds, whose
-        demonstrators stand: following a person who lay down, the robot stood on one leg in a deep
-        squat and fell (DeepMimic getup_faceup, crawl). The legs are not imitated then either.
+        pelvis_ratio; standing ~0.95, a one-leg kick ~0.9) for confirm_loops loops: then no switch
+        to single support or walking starts, one under way ends in double support, and the legs
+        are not imitated. Not in the seeds, whose demonstrators stand: following a person who lay
+        down, the robot stood on one leg in a deep squat and fell (DeepMimic getup_faceup, crawl).
     """
 
     h0_m: float = 0.05
