@@ -85,10 +85,10 @@ def run(args: argparse.Namespace) -> int:
         except MimicError as exc:
             print(f"mimic replay: {exc}")
             return 2
-        body = f", body {result['body_id']}" if result.get("body_id") is not None else ""
+        chosen = f", body {result['body_id']}" if result.get("body_id") is not None else ""
         length = (f"{result['frames']} frames, {result['duration_s']:.2f} s at {result['rate_hz']:.1f} Hz" if result["frames"] > 1
                   else "1 frame")  # one frame has no rate
-        print(f"replaying {args.file}: {length}{body} (replay {result['replay_id']})")
+        print(f"replaying {args.file}: {length}{chosen} (replay {result['replay_id']})")
         if args.no_wait:
             return 0
         try:
