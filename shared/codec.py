@@ -26,7 +26,7 @@ from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 import msgpack
 from pydantic import BaseModel, ValidationError
 
-from shared.errors import DecodeError
+from shared.errors import DecodeError, reason
 from shared.messages import MESSAGES, Message
 
 FLOAT64_EXT = 1
@@ -282,20 +282,9 @@ def peek_str(payload: bytes, field: str) -> str | None:
     return value if isinstance(value, str) and value else None
 
 
-def _shown(value: Any, limit: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
 def _validation_summary(model: type[Message], exc: ValidationError) -> str:
     """``invalid <schema>: <field path>: <what> (got <value>); ...`` for the first three faults."""
-    parts = []
-    for err in exc.errors(include_url=False)[:3]:
-        where = ".".join(str(p) for p in err["loc"]) or "(message)"
-        got = f" (got {_shown(err['input'])})" if err["type"] != "missing" and not isinstance(err.get("input"), dict) else ""
-        parts.append(f"{where}: {err['msg']}{got}")
-    more = exc.error_count() - len(parts)
-    return f"invalid {model.SCHEMA}: " + "; ".join(parts) + (f" (+{more} more)" if more > 0 else "")
+    return f"invalid {model.SCHEMA}: " + reason(exc, whole="(message)")
 
 
 def validate(obj: dict[str, Any], model: type[M]) -> M:

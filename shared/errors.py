@@ -35,16 +35,17 @@ class RequestError(MimicError):
     """A request to a service (a query body) is invalid."""
 
 
-def reason(exc: Exception, limit: int = 3) -> str:
+def reason(exc: Exception, limit: int = 3, whole: str = "(value)") -> str:
     """One line saying what ``exc`` found wrong: for a pydantic ValidationError ``field: message (got
-    value); ...`` for its first ``limit`` faults (its own str() is a multi-line dump with links),
-    for anything else ``str(exc)``."""
+    value); ...`` for its first ``limit`` faults (its own str() is a multi-line dump with links;
+    ``whole`` names a fault of the value as a whole), for anything else ``str(exc)``. The codec's
+    DecodeError and the services' request refusals all say it this way."""
     errors = getattr(exc, "errors", None)
     if not callable(errors) or not hasattr(exc, "error_count"):
         return str(exc)
     parts = []
     for err in exc.errors(include_url=False)[:limit]:
-        where = ".".join(str(p) for p in err["loc"]) or "(value)"
+        where = ".".join(str(p) for p in err["loc"]) or whole
         got = err.get("input")
         shown = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {_shown(got)})"
         parts.append(f"{where}: {err['msg']}{shown}")

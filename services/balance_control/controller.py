@@ -326,7 +326,7 @@ class BalanceController:
         self._polygons: dict[tuple[str, ...], object] = {}
         self._last_sides: tuple[str, ...] | None = None
         self._last_measured: MeasuredState | None = None
-        self._walk_posture = joint_vector(stand_pose())  # the knees' reference while walking (_objective)
+        self._stand = joint_vector(stand_pose())  # the knees' least reference walking and on one leg (_objective)
         self._knees = np.array([NAO_JOINTS.index(n) for n in ("LKneePitch", "RKneePitch")])
         cap = settings.gait.max_com_height_m
         self.walk_com_height_max = self._stand_com_height() if cap is None else float(cap)
@@ -726,12 +726,12 @@ class BalanceController:
         rates[self._legs] *= self._leg_blend
         if plan.phase == Phase.WALK:
             rates[self._arms] = np.clip(rates[self._arms], -s.walk_arm_speed, s.walk_arm_speed)
-            rates[self._knees] = qp.target_rates(self._walk_posture, s.target_gain)[self._knees]
+            rates[self._knees] = qp.target_rates(self._stand, s.target_gain)[self._knees]
         side = self.machine.side if plan.phase not in (Phase.DOUBLE, Phase.WALK) else None
         if side is not None:  # on (or shifting onto) one leg: its knee bent at least as in the stand pose
             k = self._knees[0 if side == "left" else 1]
-            if self.targets[k] < self._walk_posture[k]:
-                rates[k] = qp.target_rates(self._walk_posture, s.target_gain)[k]
+            if self.targets[k] < self._stand[k]:
+                rates[k] = qp.target_rates(self._stand, s.target_gain)[k]
         tasks: list[Task] = []
         jcom = qp.com_jacobian()
         com = qp.com()

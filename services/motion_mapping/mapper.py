@@ -164,6 +164,8 @@ class MotionMapper:
             self._circle = CircleLimits(self._lo[_CIRCLE_COLS], self._hi[_CIRCLE_COLS])
         self._lohi_raw = (self._lo_raw[:14], self._hi_raw[:14])
         self._blend = settings.upper_frame_blend
+        up = np.asarray(settings.up, dtype=float)
+        self._up_unit = tuple((up / np.linalg.norm(up)).tolist())
         self._chain_pts = _CHAIN_PTS.copy()
         if self._blend != 1.0:
             for name in _REFRAMED:
@@ -227,19 +229,17 @@ class MotionMapper:
 
     def _pelvis_ratio(self, positions: np.ndarray, point_ok: np.ndarray) -> float | None:
         """SpineBase's height above the lower foot over the mean leg length (hip -> knee -> ankle), None
-        while a point it needs is not tracked (ModeSwitchSettings.down_ratio)."""
+        while a point it needs is not tracked (ModeSwitchSettings.down_ratio). On Python floats: it runs
+        every frame, and numpy's per-call overhead made it ~45 µs."""
         if not point_ok[_UPRIGHT_PTS].all():
             return None
-        up = np.asarray(self.settings.up, dtype=float)
-        up = up / np.linalg.norm(up)
-        p = positions
-        legs = [np.linalg.norm(p[JOINT_INDEX["Hip" + s]] - p[JOINT_INDEX["Knee" + s]])
-                + np.linalg.norm(p[JOINT_INDEX["Knee" + s]] - p[JOINT_INDEX["Ankle" + s]]) for s in ("Left", "Right")]
-        length = 0.5 * (legs[0] + legs[1])
+        p = positions[_UPRIGHT_PTS].tolist()  # SpineBase, HipL, HipR, KneeL, KneeR, AnkleL, AnkleR, FootL, FootR
+        length = 0.5 * (math.dist(p[1], p[3]) + math.dist(p[3], p[5]) + math.dist(p[2], p[4]) + math.dist(p[4], p[6]))
         if length <= 0:
             return None
-        feet = min(float(p[JOINT_INDEX["FootLeft"]] @ up), float(p[JOINT_INDEX["FootRight"]] @ up))
-        return (float(p[JOINT_INDEX["SpineBase"]] @ up) - feet) / length
+        ux, uy, uz = self._up_unit
+        height = [x * ux + y * uy + z * uz for x, y, z in (p[0], p[7], p[8])]
+        return (height[0] - min(height[1], height[2])) / length
 
     # -- the sequential part, shared by both paths -----------------------------------------------
     def _advance(self, raw, point_ok, positions, time_s, hands, contacts) -> FrameTargets:

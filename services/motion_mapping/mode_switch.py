@@ -30,11 +30,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from services.motion_mapping.locomotion import LocomotionSettings, LocomotionStep
-
-
-#: how a hold of the legs because the person is down starts (ModeSwitchSettings.down_ratio); the run
-#: report tells it from the filter strategy's holds by it (JointTargets.held_chains "legs: ...")
-DOWN_REASON = "the person is down"
+from shared.messages import JointTargets
 
 
 class SupportMode(str, enum.Enum):
@@ -139,7 +135,7 @@ class ModeSwitch:
         if self._down_run >= s.confirm_loops:
             self._run, self._run_side = 0, 0
             change = None
-            why = f"{DOWN_REASON}: pelvis at {pelvis_ratio:.0%} of the leg length above the feet (< {s.down_ratio:.0%})"
+            why = f"{JointTargets.LEGS_DOWN}: pelvis at {pelvis_ratio:.0%} of the leg length above the feet (< {s.down_ratio:.0%})"
             if self.mode != SupportMode.DOUBLE:
                 change = self._set(SupportMode.DOUBLE, why)
             return ModeUpdate(self.mode, change, False, why)

@@ -33,7 +33,7 @@ from services.simulation.render import RenderSettings
 from services.simulation.render_job import RenderJob
 from services.simulation.snapshot import RobotSnapshot
 from shared.bus import Node
-from shared.errors import MimicError, RequestError
+from shared.errors import MimicError, RequestError, reason
 from shared.messages import JointCommand, RobotState
 from shared.recording import RecordingWriter
 from shared.service import service_node
@@ -69,8 +69,7 @@ def _parse(model, body: dict, verb: str):
     try:
         return model.model_validate(body)
     except ValidationError as exc:
-        problems = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'body'}: {e['msg']}" for e in exc.errors())
-        raise RequestError(f"{verb}: {problems}") from None
+        raise RequestError(f"{verb}: {reason(exc, whole='body')}") from None
 
 
 class Simulation:

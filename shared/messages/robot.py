@@ -46,6 +46,9 @@ class JointTargets(Message):
     """
 
     SCHEMA = "mimic.JointTargets"
+    #: how a ``held_chains`` entry for legs held because the person is down (lying, crawling) starts:
+    #: motion-mapping writes it, the run report tells it from the filter strategy's holds by it
+    LEGS_DOWN: ClassVar[str] = "the person is down"
     VERSION = 2
     MIN_VERSION: ClassVar[int] = 1
 

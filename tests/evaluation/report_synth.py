@@ -16,7 +16,6 @@ import numpy as np
 
 from services.capture_replay.readers import read_recording
 from services.evaluation.similarity import LINKS
-from services.motion_mapping.mode_switch import DOWN_REASON
 from shared.messages import (
     FootContacts, Header, JointCommand, JointTargets, LocomotionCommand, Pose, RobotState, SimilarityReport, SkeletonFrame,
     SupportMode,
@@ -149,7 +148,7 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
             lat = TARGET_OUTLIER[1] if i == TARGET_OUTLIER[0] else LAT["targets"]
             held = ("left_leg: filter",) if 100 <= i < 110 else ()
             if 30 <= i < 40:  # motion-mapping holds the legs: the person is down (no mode switch)
-                held = (f"legs: {DOWN_REASON}: pelvis at 20% of the leg length above the feet (< 60%)",)
+                held = (f"legs: {JointTargets.LEGS_DOWN}: pelvis at 20% of the leg length above the feet (< 60%)",)
             w.write("nao/targets", JointTargets(
                 header=_header(JointTargets.SCHEMA, i, origin + lat, origin, "motion-mapping/0"), frame_index=i,
                 names=NAO_JOINTS, positions=tuple(q_h.tolist()), held_chains=held))

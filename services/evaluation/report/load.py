@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from services.evaluation.similarity import LINKS
-from services.motion_mapping.mode_switch import DOWN_REASON
 from shared.errors import RecordingError
+from shared.messages import JointTargets
 from shared.recording import LoggedMessage, read_messages
 from shared.robots.nao import NAO_JOINTS
 
@@ -119,7 +119,7 @@ def _fields(topic: str, logged: list[LoggedMessage]) -> dict[str, np.ndarray]:
             "held_chains": held,
             # the legs held in double support before a switch (the filter strategy, seed 2 §4.2-4.3) or
             # for want of tracked points; not while the person is down, which is no mode switch
-            "legs_held": np.array([any("leg" in c and DOWN_REASON not in c for c in m.held_chains) for m in ms], dtype=bool),
+            "legs_held": np.array([any("leg" in c and JointTargets.LEGS_DOWN not in c for c in m.held_chains) for m in ms], dtype=bool),
         }
     if topic == "nao/mode":
         return {
