@@ -32,7 +32,8 @@ W walking. Mode switches: the mapper's changes on the noised stream; "false" one
 single-support entries; "robot walking": share of the judged frames the gait generator was walking,
 "not walking": WBF/LLF over the other frames (the robot imitating). Per clip
 the walk commands the mapper sent (|dx, dy|, |ω|) and the robot's walks: steps planned and
-walked, how many were stopped early (BalanceSettings.walk_stop), the gait's planned and final
+walked, how many were stopped early (BalanceSettings.walk_stop) and how many were still under way
+when the run ended (those count the steps begun and the time walked), the gait's planned and final
 length [s], the share of frames the robot walks while the mapper is not in walking mode, and per
 end of a mapper walking run the frames the robot went on walking (json: gaits, robot_walk_not_W_frac,
 walk_lag_frames). CoM margin: the physical CoM's distance inside the physical support
@@ -178,9 +179,11 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
             out = ctrl.step(targets, mode, None, measured, torso_tilt=lean)
             g = ctrl.gait
             if g is not None and g is not gait_before:
-                gaits.append({"planned_steps": len(g.steps), "planned_s": g.length * PERIOD_S, "gait": g})
+                gaits.append({"planned_steps": len(g.steps), "planned_s": g.length * PERIOD_S, "gait": g, "periods": 0})
                 if walk_start is None:
                     walk_start = ctrl.walk_started_from
+            if g is not None and gaits[-1]["gait"] is g:
+                gaits[-1]["periods"] += 1
             sim.command(out.names, out.positions, out.velocities)
             d = out.diagnostics
             solve_ms.append(1e3 * d.solve_time_s)
@@ -201,8 +204,12 @@ def run_clip(rows, bypass: bool, settings: BalanceSettings, settle_s: float, tai
                                 {k: f[pending_eval] for k, f in followed.items()}))
     singles = sum(1 for a, b in zip(robot_modes, robot_modes[1:]) if b in ("left", "right") and a != b)
     for w in gaits:
-        g = w.pop("gait")
-        w.update(steps=len(g.steps), stopped=g.stopped_at is not None, length_s=g.length * PERIOD_S)
+        g, ran = w.pop("gait"), w.pop("periods")
+        ran = min(ran, g.length)  # a walk still under way when the run ends counts what it walked
+        swings = g.swing_side[:ran]
+        w.update(steps=sum(1 for i, s in enumerate(swings) if s is not None and (i == 0 or swings[i - 1] != s)),
+                 stopped=g.stopped_at is not None, length_s=ran * PERIOD_S,
+                 cut_off=g.stopped_at is None and ran < g.length)
     end = sim.snapshot()
     w, x, y, z = end.base_quaternion
     feet = 0.5 * (sim.data.site("l_foot").xpos + sim.data.site("r_foot").xpos)
@@ -305,6 +312,7 @@ def summarise(res: dict) -> dict:
     gaits = res.get("gaits", [])
     out["gaits"] = {"n": len(gaits), "planned_steps": [w["planned_steps"] for w in gaits],
                     "steps": [w["steps"] for w in gaits], "stopped": sum(w["stopped"] for w in gaits),
+                    "cut_off": sum(w["cut_off"] for w in gaits),
                     "planned_s": [round(w["planned_s"], 1) for w in gaits], "length_s": [round(w["length_s"], 1) for w in gaits]}
     for name, sel in (("standing", lambda f: f.get("robot_phase") not in (None, "walk")), ("walking", lambda f: f.get("robot_phase") == "walk")):
         fr = [f for f in res["frames"] if sel(f)]
@@ -456,7 +464,7 @@ def main() -> int:
             g = s_.get("gaits", {})
             if g.get("n"):
                 lag = s_["walk_lag_frames"]
-                print(f"  {label} gaits {g['n']} (stopped early {g['stopped']}): steps planned {g['planned_steps']} "
+                print(f"  {label} gaits {g['n']} (stopped early {g['stopped']}, cut off by the run's end {g['cut_off']}): steps planned {g['planned_steps']} "
                       f"walked {g['steps']}, planned {g['planned_s']} s, length {g['length_s']} s; robot walking while "
                       f"the mapper is not: {100 * s_['robot_walk_not_W_frac']:.0f} % of frames; frames walking after the "
                       f"mapper left walking: {lag}")
