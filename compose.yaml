@@ -2,11 +2,16 @@
 # the routers connected; every service connects (client mode) to its own host's router.
 #
 #   docker compose up                       both hosts on one Docker engine (two networks)
-#   docker compose --profile control up     on the control PC   (MIMIC_PEER_ROUTER=tcp/<training-pc>:7447)
-#   docker compose --profile training up    on the training PC  (MIMIC_PEER_ROUTER=tcp/<control-pc>:7447)
+#   COMPOSE_PROFILES=training docker compose up                                          on the training PC
+#   COMPOSE_PROFILES=control MIMIC_PEER_ROUTER=tcp/<training-pc>:7448 docker compose up   on the control PC
+#
+# The control host's router connects to the training host's (MIMIC_PEER_ROUTER, default the
+# training router on the backbone network); the training router only listens. On its PC the
+# training router is published on host port MIMIC_TRAINING_PORT (default 7448, so that on one
+# engine the two routers do not both claim 7447); the control router on 7447.
 #
 # Probe from any machine that reaches a router:
-#   zenoh --connect tcp/<host>:7447 liveliness get -k 'mimic/service/**'
+#   zenoh --connect tcp/<control-pc>:7447 liveliness get -k 'mimic/service/**'
 #
 # Real-time scheduling: the routers, motion-mapping, balance-control, the simulations and
 # trajectory-planning ask for SCHED_FIFO (their realtime_priority setting, shared/realtime.py), which
@@ -62,7 +67,7 @@ services:
     profiles: [training]
     command: ["python", "-m", "shared.router", "--listen", "tcp/0.0.0.0:7447"]
     networks: [training, backbone]
-    ports: ["7448:7447"]
+    ports: ["${MIMIC_TRAINING_PORT:-7448}:7447"]
     restart: unless-stopped
     cap_add: [SYS_NICE]
 

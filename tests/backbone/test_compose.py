@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -71,6 +72,28 @@ def test_routers_are_connected_across_the_backbone():
     assert "backbone" in control["networks"] and "backbone" in training["networks"]
     connect = control["command"][control["command"].index("--connect") + 1]
     assert "router-training:7447" in connect
+
+
+def _published_host_port(service: dict) -> int:
+    """The default host port a router's container port 7447 is published on (``${VAR:-7448}:7447``)."""
+    (mapping,) = [p for p in service["ports"] if str(p).endswith(":7447")]
+    host = str(mapping).rsplit(":", 1)[0]
+    match = re.fullmatch(r"\$\{\w+:-(\d+)\}|(\d+)", host)
+    assert match, f"unreadable port mapping {mapping}"
+    return int(match.group(1) or match.group(2))
+
+
+def test_the_two_pc_instructions_reach_the_training_router_where_it_is_published():
+    """README and compose.yaml's header tell the control PC to connect to the training PC's router:
+    at the host port the training router is published on, and only the control router connects."""
+    training_port = _published_host_port(COMPOSE["services"]["router-training"])
+    assert _published_host_port(COMPOSE["services"]["router-control"]) == 7447 != training_port  # one engine: no clash
+    assert "--connect" not in COMPOSE["services"]["router-training"]["command"]  # it only listens
+    for name, text in (("README.md", (ROOT / "README.md").read_text()), ("compose.yaml", (ROOT / "compose.yaml").read_text())):
+        peers = re.findall(r"MIMIC_PEER_ROUTER=tcp/<?training-pc>?:(\d+)", text)
+        assert peers, f"{name} shows no two-PC MIMIC_PEER_ROUTER"
+        assert {int(p) for p in peers} == {training_port}, f"{name}: the control PC is told ports {peers}"
+        assert not re.search(r"MIMIC_PEER_ROUTER=tcp/<?control-pc", text), f"{name}: the training router connects nowhere"
 
 
 @pytest.mark.parametrize("dockerfile", sorted((ROOT / "docker").glob("*.Dockerfile")), ids=lambda p: p.name)
