@@ -83,6 +83,16 @@ def _published_host_port(service: dict) -> int:
     return int(match.group(1) or match.group(2))
 
 
+def test_the_training_image_takes_torch_cpu_from_pytorchs_index_before_the_project():
+    """PyPI's Linux torch is the CUDA build (several GB); the README promises torch 2.13.0 CPU."""
+    lines = [ln for ln in (ROOT / "docker" / "training.Dockerfile").read_text().splitlines() if not ln.startswith("#")]
+    installs = [i for i, ln in enumerate(lines) if "pip install" in ln]
+    torch = [i for i in installs if "torch==2.13.0" in lines[i] and '--index-url "$TORCH_INDEX"' in lines[i]]
+    project = [i for i in installs if "[training]" in lines[i]]
+    assert torch and project and torch[0] < project[0]
+    assert "ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu" in lines
+
+
 def test_the_two_pc_instructions_reach_the_training_router_where_it_is_published():
     """README and compose.yaml's header tell the control PC to connect to the training PC's router:
     at the host port the training router is published on, and only the control router connects."""
