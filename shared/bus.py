@@ -19,6 +19,7 @@ from __future__ import annotations
 import gc
 import json
 import logging
+import math
 import queue
 import signal
 import threading
@@ -40,6 +41,7 @@ from shared.settings import ServiceSettings
 log = logging.getLogger("mimic.bus")
 M = TypeVar("M", bound=Message)
 _REJECTIONS_KEPT = 10
+REJECT_LOG_S = 5.0  # a key's rejections are logged at most this often [s]
 _FIFO_MAX = 10_000  # items a FIFO (event) input holds for a consumer that is behind
 _STOP = object()
 
@@ -212,6 +214,7 @@ class Node:
         self._out: Counter[str] = Counter()
         self._rejected: Counter[str] = Counter()
         self._rejections: deque[str] = deque(maxlen=_REJECTIONS_KEPT)
+        self._reject_log: dict[str, tuple[float, int]] = {}  # per key: when last logged, rejections since
         self._last_error: str | None = None
         self._stop = threading.Event()
         self._closers: list[Callable[[], None]] = []
@@ -233,11 +236,19 @@ class Node:
             self._out[key] += 1
 
     def reject(self, key: str, reason: str) -> None:
-        """Count a rejected input and keep its reason (the service goes on)."""
-        log.warning("rejected on %s: %s", key, reason)
+        """Count a rejected input and keep its reason (the service goes on). Logged at most once per
+        REJECT_LOG_S per key, with the number of rejections since the last line: a 100 Hz source of
+        garbage would otherwise flood the log; health counts every one."""
+        now = time.monotonic()
         with self._lock:
             self._rejected[key] += 1
             self._rejections.append(f"{key}: {reason}")
+            last, quiet = self._reject_log.get(key, (-math.inf, 0))
+            speak = now - last >= REJECT_LOG_S
+            self._reject_log[key] = (now, 0) if speak else (last, quiet + 1)
+        if speak:
+            more = f" ({quiet} more rejected since the last report)" if quiet else ""
+            log.warning("rejected on %s: %s%s", key, reason, more)
 
     def error(self, what: str) -> None:
         """Record a fault of the service itself (reported as last_error, status degraded)."""

@@ -259,6 +259,9 @@ def encode(message: Message) -> bytes:
     return codec_of(type(message)).encode(message)
 
 
+_UNPACK_ERRORS = {"StackError": "nested too deeply"}
+
+
 def unpack(payload: bytes) -> dict[str, Any]:
     """Payload bytes to a plain map (float arrays as tuples), without validation against a model."""
     try:
@@ -266,7 +269,8 @@ def unpack(payload: bytes) -> dict[str, Any]:
     except DecodeError:
         raise
     except Exception as exc:  # msgpack raises several unrelated types for garbage
-        raise DecodeError(f"not a msgpack payload ({type(exc).__name__}: {exc})") from None
+        what = str(exc) or _UNPACK_ERRORS.get(type(exc).__name__, "no detail")  # StackError says nothing itself
+        raise DecodeError(f"not a msgpack payload ({type(exc).__name__}: {what})") from None
     if not isinstance(obj, dict):
         raise DecodeError(f"payload is a msgpack {type(obj).__name__}, mimic messages are maps")
     return obj

@@ -65,6 +65,11 @@ class Keys:
     def service_token(self, service: str, instance: str) -> str:
         return f"{self.root}/service/{service}/{instance}"
 
+    def client_token(self, kind: str, client: str) -> str:
+        """A user command's liveliness token, e.g. ``mimic/client/replay/<id>``: a service that works
+        for that command (a replay ``mimic replay`` follows) stops when the token goes away."""
+        return f"{self.root}/client/{kind}/{client}"
+
     def service_health(self, service: str) -> str:
         return f"{self.root}/service/{service}/health"
 

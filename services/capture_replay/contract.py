@@ -23,6 +23,11 @@ class ReplayOptions(BaseModel):
     seed: int = Field(0, description="noise seed")
     body: int | None = Field(None, description="NTU files: the bodyID to replay (default: the most tracked body)")
     replay_id: str = Field(default_factory=lambda: uuid.uuid4().hex[:12])
+    owner: str | None = Field(
+        None, pattern=r"^[A-Za-z0-9_-]{1,64}$",
+        description="the client that follows this replay: while its liveliness token <root>/client/replay/<owner> "
+                    "lives the replay plays; when it goes (the client exited, was killed, lost its link) the replay "
+                    "stops. None: the replay plays to its end (mimic replay --no-wait, a --file at start)")
 
 
 class Settings(ServiceSettings):
@@ -69,6 +74,6 @@ CONTRACT = Contract(
     ),
     requests={
         "replay": "start a replay; body: ReplayOptions JSON; replies the replay id and frame count",
-        "stop": "stop the current replay",
+        "stop": "stop the current replay; body {\"replay_id\": ID} stops it only if it is that one",
     },
 )

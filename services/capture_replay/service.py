@@ -7,6 +7,8 @@ import threading
 import time
 from pathlib import Path
 
+import zenoh
+
 from services.capture_replay.contract import CONTRACT, ReplayOptions, Settings
 from services.capture_replay.readers import MULTI_BODY_READERS, read_recording
 from services.capture_replay.replayer import Emission, replay
@@ -29,43 +31,85 @@ class CaptureReplay:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        self._current: str | None = None  # the replay_id of the replay started last
+        self._owner_gone: set[str] = set()  # replays stopped because their owner's token went
         self.finished = threading.Event()
 
     def start(self, options: ReplayOptions) -> dict:
-        """Read the recording (errors go back to the caller) and start playing it."""
+        """Read the recording (errors go back to the caller) and start playing it; a replay with an
+        owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
         self.stop()
         with self._lock:
-            self._stop = threading.Event()
+            self._stop = stop = threading.Event()
             self.finished.clear()
-            self._thread = threading.Thread(target=self._play, args=(seq, options, self._stop), daemon=True, name="replay")
+            watch = self._watch_owner(options, stop) if options.owner else None
+            self._thread = threading.Thread(target=self._play, args=(seq, options, stop, watch), daemon=True, name="replay")
+            self._current = options.replay_id
             self._thread.start()
+        multi = Path(options.path).suffix.lower() in MULTI_BODY_READERS
+        bodies = seq.extras.get("bodies", {}) if multi else {}
         return {"replay_id": options.replay_id, "frames": len(seq), "duration_s": seq.duration_s, "rate_hz": seq.rate_hz,
                 # the body read from a multi-body file (the reader's rule, or options.body); None for one-subject formats
-                "body_id": seq.body_id if Path(options.path).suffix.lower() in MULTI_BODY_READERS else None,
+                "body_id": seq.body_id if multi else None,
+                # the file's other bodies and their frame counts (Kinect v2 gives a person tracked again a new id)
+                "other_bodies": {str(k): int(v) for k, v in bodies.items() if k != seq.body_id},
                 "instance": self.node.settings.instance}  # whose liveliness token `mimic replay` watches
 
-    def stop(self) -> dict:
+    def stop(self, replay_id: str | None = None) -> dict:
+        """Stop the replay under way; with ``replay_id``, only if it is that one (a client stopping
+        its own replay leaves one started after it alone)."""
         with self._lock:
+            if replay_id is not None and replay_id != self._current:
+                return {"stopped": False}
             thread, self._thread = self._thread, None
             self._stop.set()
         if thread is not None:
             thread.join(timeout=5.0)
         return {"stopped": thread is not None}
 
-    def _play(self, seq, options: ReplayOptions, stop: threading.Event) -> None:
+    def _watch_owner(self, options: ReplayOptions, stop: threading.Event):
+        """Stop the replay when its owner's token goes (the client exited, was killed or lost its
+        link: zenoh drops a closed session's tokens). The subscriber is declared before the token is
+        looked up, so a client gone in between is seen by one or the other.
+
+        Raises:
+            RequestError: the owner's token is not there (a client gone before its replay started).
+        """
+        key = self.node.keys.client_token("replay", options.owner)
+        liveliness = self.node.session.liveliness()
+
+        def on_token(sample) -> None:
+            if sample.kind == zenoh.SampleKind.DELETE and not stop.is_set():
+                log.info("replay %s: its client (%s) is gone; stopping it", options.replay_id, options.owner)
+                self._owner_gone.add(options.replay_id)
+                stop.set()  # the replay thread ends itself and reports "stopped"; no join on zenoh's thread
+
+        watch = liveliness.declare_subscriber(key, on_token)
+        if not any(r.ok for r in liveliness.get(key, timeout=2.0)):
+            watch.undeclare()
+            raise RequestError(f"replay owner {options.owner!r} has no liveliness token at {key}: "
+                               "declare it before the request, or leave owner out")
+        return watch
+
+    def _play(self, seq, options: ReplayOptions, stop: threading.Event, watch=None) -> None:
         total = len(seq) if not options.timing.loop else 0
         self._status(options, "started", 0, total, f"{len(seq)} frames at {seq.rate_hz:.1f} Hz from {seq.source}")
         last_status = time.monotonic()
         sent = 0
+        # the recording's own frame numbers where the reader kept them (an NTU file's frames without
+        # the chosen body are skipped; a mimic log's frames keep the indices they were captured with)
+        numbers = seq.extras.get("frame_index")
+        numbers = [int(i) for i in numbers] if numbers is not None and len(numbers) == len(seq) else range(len(seq))
 
         def emit(e: Emission) -> None:
             nonlocal sent, last_status
             stamp = time.time()
+            frame_index = numbers[e.index]
             self.skeleton.send(
                 origin_stamp_s=stamp,
                 body_id=seq.body_id,
-                frame_index=e.index,
+                frame_index=frame_index,
                 positions_camera=tuple(e.positions.ravel().tolist()),
                 tracking=tuple(tracking_name(s) for s in e.tracking),
                 hand_left=hand_state_name(e.hand_left),
@@ -74,7 +118,7 @@ class CaptureReplay:
                 hand_right_confidence=confidence_name(e.hand_right_confidence),
             )
             if e.contacts is not None:
-                self.contacts.send(origin_stamp_s=stamp, frame_index=e.index, left=e.contacts[0], right=e.contacts[1])
+                self.contacts.send(origin_stamp_s=stamp, frame_index=frame_index, left=e.contacts[0], right=e.contacts[1])
             sent += 1
             if time.monotonic() - last_status >= 1.0:
                 last_status = time.monotonic()
@@ -87,9 +131,13 @@ class CaptureReplay:
             self._status(options, "failed", sent, total, str(exc))
         else:
             state = "stopped" if result.stopped else "finished"
-            self._status(options, state, result.sent, total, f"{result.skipped} late frames skipped")
+            gone = "; its client is gone" if options.replay_id in self._owner_gone else ""
+            self._status(options, state, result.sent, total, f"{result.skipped} late frames skipped{gone}")
             log.info("replay %s %s: %d frames sent, %d skipped", options.replay_id, state, result.sent, result.skipped)
         finally:
+            if watch is not None:
+                watch.undeclare()
+            self._owner_gone.discard(options.replay_id)
             self.finished.set()
 
     def _status(self, options: ReplayOptions, state: str, sent: int, total: int, detail: str = "") -> None:
@@ -108,7 +156,13 @@ def main(settings: Settings) -> None:
             return service.start(options)
 
         node.request("replay", on_replay)
-        node.request("stop", lambda body: service.stop())
+        def on_stop(body: dict) -> dict:
+            replay_id = body.get("replay_id")
+            if replay_id is not None and not isinstance(replay_id, str):
+                raise RequestError(f"replay_id must be a string, got {replay_id!r}")
+            return service.stop(replay_id)
+
+        node.request("stop", on_stop)
         node.ready()
         startup = settings.startup_replay()
         if startup is not None:

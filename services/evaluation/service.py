@@ -26,6 +26,9 @@ class Evaluation:
         self._mode = "double"
 
     def on_state(self, message: RobotState) -> None:
+        if message.robot != "nao":  # a Jaco2's state on the NAO's topic would be judged as a NAO pose
+            self.node.reject(self.node.keys.topic("nao/state"), f"state of robot {message.robot!r}; evaluation judges the nao")
+            return
         with self._lock:
             self._state = (time.monotonic(), message)
 

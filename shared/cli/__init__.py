@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 
 from shared.cli import imitate, reach, record, replay, status, train, up
@@ -29,14 +30,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum: int, _frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s mimic %(levelname)s %(message)s")
+    # SIGTERM (kill, a supervisor) and SIGHUP (a closed terminal, a dropped ssh session) end a command
+    # the way Ctrl-C does: its own clean-up runs (a replay is stopped, a recording closed, a training
+    # checkpointed); a command that handles them itself (mimic up, mimic record) sets its own handlers
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     try:
         return int(args.run(args) or 0)
     except MimicError as exc:  # a reason for the user, not a traceback (no router, no service, a refusal)
         print(f"mimic {args.command}: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # a command with nothing of its own to clean up
+        print(f"mimic {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

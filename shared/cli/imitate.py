@@ -18,6 +18,7 @@ import queue
 import re
 import threading
 import time
+import uuid
 from pathlib import Path
 
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -190,8 +191,10 @@ def replay_body(args: argparse.Namespace, clip: str) -> dict:
     return body
 
 
-def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argparse.Namespace, clip: str, folder: Path) -> dict:
-    """Reset, record, replay one clip, build its report; returns the summary."""
+def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argparse.Namespace, clip: str, folder: Path,
+                 owner: str | None = None) -> dict:
+    """Reset, record, replay one clip, build its report; returns the summary. ``owner``: the
+    liveliness token id the replay lives by (capture-replay stops it when this command goes)."""
     from services.evaluation.report.build import ReportSettings, write_report  # noqa: PLC0415 - heavy (matplotlib, mujoco)
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -202,7 +205,8 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     before = _health(session, keys, "balance-control").get("detail", {})
     while not rec.statuses.empty():
         rec.statuses.get_nowait()
-    started = request(session, keys, "capture-replay", "replay", replay_body(args, clip), timeout_s=60.0)
+    body = replay_body(args, clip) | ({"owner": owner} if owner else {})
+    started = request(session, keys, "capture-replay", "replay", body, timeout_s=60.0)
     print(f"{clip}: {started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz", flush=True)
     window = min(args.stop if args.stop is not None else np.inf, started["duration_s"]) - args.start
     period = (window + 1.0 / started["rate_hz"]) / args.speed  # one pass [s, wall]
@@ -288,12 +292,14 @@ def run(args: argparse.Namespace) -> int:
                       "use --own-stack or restart it")
                 return 2
             rec = Recorder(session, keys)
+            owner = uuid.uuid4().hex  # killed or cut off, this command's replays stop with it
+            token = session.liveliness().declare_token(keys.client_token("replay", owner))  # noqa: F841 - held: a dropped token is undeclared
             summaries: dict[str, dict] = {}
             interrupted = None
             try:
                 for clip, name in zip(args.clips, clip_folders(args.clips)):
                     try:
-                        summaries[name] = imitate_clip(session, keys, rec, args, clip, out / name)
+                        summaries[name] = imitate_clip(session, keys, rec, args, clip, out / name, owner)
                     except MimicError as exc:
                         rec.end()
                         print(f"{clip}: failed: {exc}")

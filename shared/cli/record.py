@@ -17,7 +17,7 @@ from shared.recording import RecordingWriter
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("out", help="the .mcap file to write")
     p.add_argument("--topics", nargs="*", default=None, help=f"topics to record (default all): {' '.join(TOPICS)}")
-    p.add_argument("--duration", type=_positive_s, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--duration", type=_positive_s, default=None, help="stop after this many seconds (default: Ctrl-C, SIGTERM or SIGHUP)")
 
 
 def _positive_s(text: str) -> float:
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"mimic record: unknown topics {unknown}; topics are: {' '.join(TOPICS)}")
         return 2
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # each closes the file (a closed terminal too)
         signal.signal(sig, lambda *_: stop.set())
     lock = threading.Lock()
     skipped = 0

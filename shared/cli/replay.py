@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import queue
 import time
+import uuid
 from pathlib import Path
 
+from services.capture_replay.noise import NoiseSettings
 from shared import codec
 from shared.cli.busclient import open_client, request
 from shared.errors import DecodeError, MimicError, reason
@@ -20,13 +22,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--loop", action="store_true", help="loop until stopped")
     p.add_argument("--start", type=float, default=0.0, help="start offset [s]")
     p.add_argument("--stop", type=float, default=None, help="stop offset [s]")
-    p.add_argument("--noise", action="store_true", help="apply the Kinect noise model")
-    p.add_argument("--jitter-m", type=float, default=0.006, help="noise: per-joint jitter std [m] (default 0.006)")
-    p.add_argument("--leap-rate", type=float, default=0.005, help="noise: leaping errors per frame (default 0.005)")
-    p.add_argument("--dropout-rate", type=float, default=0.001, help="noise: drop-outs per joint and frame (default 0.001)")
+    p.add_argument("--noise", action="store_true", help="apply the Kinect noise model (implied by any --noise-* value)")
+    # the names mimic imitate takes; the short ones are the older spellings
+    p.add_argument("--noise-jitter-m", "--jitter-m", dest="jitter_m", type=float, default=None,
+                   help=f"noise: per-joint jitter std [m] (default {NOISE_DEFAULTS['jitter_m']})")
+    p.add_argument("--noise-leap-rate", "--leap-rate", dest="leap_rate", type=float, default=None,
+                   help=f"noise: leaping errors per frame (default {NOISE_DEFAULTS['leap_rate']})")
+    p.add_argument("--noise-dropout-rate", "--dropout-rate", dest="dropout_rate", type=float, default=None,
+                   help=f"noise: drop-outs per joint and frame (default {NOISE_DEFAULTS['dropout_rate']})")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--body", type=int, default=None, help="NTU files: the bodyID to replay")
     p.add_argument("--no-wait", action="store_true", help="return once the replay has started")
+
+
+NOISE_DEFAULTS = {k: NoiseSettings.model_fields[k].default for k in ("jitter_m", "leap_rate", "dropout_rate")}  # the service's
+
+
+def noise_values(args: argparse.Namespace) -> dict:
+    """The noise model's values: those given, the defaults for the others."""
+    return {k: default if getattr(args, k) is None else getattr(args, k) for k, default in NOISE_DEFAULTS.items()}
 
 
 def options(args: argparse.Namespace) -> dict:
@@ -34,21 +48,17 @@ def options(args: argparse.Namespace) -> dict:
     if Path(path).exists():
         path = str(Path(path).resolve())
     body: dict = {"path": path, "timing": {"speed": args.speed, "loop": args.loop, "start_s": args.start, "stop_s": args.stop}, "seed": args.seed, "body": args.body}
-    if args.noise:
-        body["noise"] = {"jitter_m": args.jitter_m, "leap_rate": args.leap_rate, "dropout_rate": args.dropout_rate}
+    if args.noise or any(getattr(args, k) is not None for k in NOISE_DEFAULTS):  # a noise value asks for the noise
+        body["noise"] = noise_values(args)
     return body
 
 
-def check_options(body: dict, noise: dict | None = None) -> str | None:
-    """Why capture-replay would refuse ``body`` (its own model, checked here before any bus traffic),
-    or None; ``noise`` values are checked too when given without the noise model switched on."""
+def check_options(body: dict) -> str | None:
+    """Why capture-replay would refuse ``body`` (its own model, checked here before any bus traffic), or None."""
     from services.capture_replay.contract import ReplayOptions  # noqa: PLC0415 - pydantic only
-    from services.capture_replay.noise import NoiseSettings  # noqa: PLC0415
 
     try:
         ReplayOptions.model_validate(body)
-        if noise:
-            NoiseSettings.model_validate(noise)
     except ValueError as exc:
         return reason(exc)
     return None
@@ -74,11 +84,14 @@ def run(args: argparse.Namespace) -> int:
             pass  # a foreign publisher on the status key; not ours to judge
 
     body = options(args)
-    problem = check_options(body, {"jitter_m": args.jitter_m, "leap_rate": args.leap_rate, "dropout_rate": args.dropout_rate})
+    problem = check_options(body)
     if problem is not None:
         print(f"mimic replay: invalid options: {problem}")
         return 2
     with open_client(args.router) as session:
+        if not args.no_wait:  # the replay plays while this command follows it (killed, closed, cut off: it stops)
+            body["owner"] = uuid.uuid4().hex
+            token = session.liveliness().declare_token(keys.client_token("replay", body["owner"]))  # noqa: F841 - held: a dropped token is undeclared
         sub = session.declare_subscriber(keys.topic("capture/status"), on_status)
         try:
             result = request(session, keys, "capture-replay", "replay", body)
@@ -89,6 +102,9 @@ def run(args: argparse.Namespace) -> int:
         length = (f"{result['frames']} frames, {result['duration_s']:.2f} s at {result['rate_hz']:.1f} Hz" if result["frames"] > 1
                   else "1 frame")  # one frame has no rate
         print(f"replaying {args.file}: {length}{chosen} (replay {result['replay_id']})")
+        if others := result.get("other_bodies"):
+            left = ", ".join(f"body {k} ({n} frame{'s' if n != 1 else ''})" for k, n in others.items())
+            print(f"  not replayed: {left}; --body ID replays another")
         if args.no_wait:
             return 0
         try:
@@ -114,8 +130,8 @@ def run(args: argparse.Namespace) -> int:
                 elif status.state in ("finished", "stopped", "failed"):
                     print(f"replay {status.state}: {status.frames_sent} frames sent; {status.detail}")
                     return 0 if status.state == "finished" else 1
-        except KeyboardInterrupt:
-            request(session, keys, "capture-replay", "stop", {})
+        except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP (shared.cli.main)
+            request(session, keys, "capture-replay", "stop", {"replay_id": result["replay_id"]})
             print("replay stopped")
             return 130
         finally:

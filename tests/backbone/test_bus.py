@@ -321,3 +321,28 @@ def test_the_stage_bench_splits_hops_with_express_on_and_off_and_loses_nothing()
     assert [r[1] for r in runs] == ["on", "off"], out.stdout
     assert all(r[-1] == "0" for r in runs), f"messages lost: {out.stdout}"
     assert sum(line.startswith("median ") for line in out.stdout.splitlines()) == 2
+
+
+def test_rejections_are_all_counted_but_logged_at_most_once_per_interval(router, session, caplog, monkeypatch):
+    """A source of garbage at 100 Hz would otherwise write 100 warnings a second."""
+    import logging
+
+    import shared.bus
+
+    monkeypatch.setattr(shared.bus, "REJECT_LOG_S", 0.3)
+    s, node = _node(router)
+    try:
+        with caplog.at_level(logging.WARNING, logger=shared.bus.log.name):
+            for _ in range(50):
+                node.reject("mimic/nao/walk", "not a msgpack payload")
+            node.reject("mimic/nao/mode", "wrong schema")  # another key has its own interval
+            time.sleep(0.35)
+            node.reject("mimic/nao/walk", "not a msgpack payload")
+        lines = [r.getMessage() for r in caplog.records if "rejected on" in r.getMessage()]
+        assert lines == ["rejected on mimic/nao/walk: not a msgpack payload",
+                         "rejected on mimic/nao/mode: wrong schema",
+                         "rejected on mimic/nao/walk: not a msgpack payload (49 more rejected since the last report)"]
+        assert query_json(session, "mimic/service/probe/health")["rejected"] == {"mimic/nao/walk": 51, "mimic/nao/mode": 1}
+    finally:
+        node.close()
+        s.close()

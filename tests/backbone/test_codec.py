@@ -55,6 +55,7 @@ def test_decode_any_picks_the_model_named_in_the_header():
         (msgpack.packb({"header": {"schema_name": "mimic.FootContacts", "version": 1}}), "wrong schema"),
         (msgpack.packb({"header": {"schema_name": "mimic.SkeletonFrame", "version": 99}}), "version 99 is not supported"),
         (msgpack.packb({"x": msgpack.ExtType(42, b"")}), "unknown msgpack extension type 42"),
+        (b"\x91" * 2000, r"StackError: nested too deeply"),  # msgpack's own message is empty
     ],
 )
 def test_garbage_raises_decode_error_saying_what_is_wrong(payload, fragment):

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import zenoh
 
 from conftest import ROOT, free_port
@@ -184,7 +185,10 @@ def test_a_command_with_no_router_to_talk_to_says_so_without_a_traceback(tmp_pat
     assert not log.exists()  # nothing recorded, no empty log left behind
 
 
-def test_mimic_record_writes_what_the_bus_carries_and_stops_on_ctrl_c(router, session, tmp_path):
+@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGHUP], ids=["ctrl-c", "closed-terminal"])
+def test_mimic_record_writes_what_the_bus_carries_and_stops_on_ctrl_c(how, router, session, tmp_path):
+    """Ctrl-C, or SIGHUP (a closed terminal, a dropped ssh session): the file is closed and readable
+    (before, SIGHUP killed it mid-write and the whole recording was lost)."""
     from shared import codec
     from shared.messages import SupportMode
     from shared.recording import read_messages
@@ -200,7 +204,7 @@ def test_mimic_record_writes_what_the_bus_carries_and_stops_on_ctrl_c(router, se
             session.put("mimic/nao/mode", codec.encode(msg))
             time.sleep(0.05)
         time.sleep(0.5)
-        rec.send_signal(signal.SIGINT)
+        rec.send_signal(how)
         assert rec.wait(10) == 0
     finally:
         if rec.poll() is None:
@@ -240,3 +244,15 @@ def test_replay_and_imitate_refuse_invalid_options_before_any_bus_traffic():
         assert done.returncode == 2, (argv, done.stdout, done.stderr)
         assert "invalid options" in done.stdout and says in done.stdout and "Traceback" not in done.stderr, done.stdout
         assert "started a private stack" not in done.stdout
+
+
+def test_a_noise_value_given_to_mimic_replay_switches_the_noise_on_as_in_imitate():
+    """Before, `mimic replay FILE --jitter-m 0.05` replayed the file clean, silently."""
+    from shared.cli import build_parser
+    from shared.cli.replay import options
+
+    parse = build_parser().parse_args
+    assert "noise" not in options(parse(["replay", "deepmimic:walk"]))
+    for argv in (["--jitter-m", "0.05"], ["--noise-jitter-m", "0.05"]):  # imitate's name, and the older one
+        assert options(parse(["replay", "deepmimic:walk", *argv]))["noise"] == {"jitter_m": 0.05, "leap_rate": 0.005, "dropout_rate": 0.001}
+    assert options(parse(["replay", "deepmimic:walk", "--noise"]))["noise"] == {"jitter_m": 0.006, "leap_rate": 0.005, "dropout_rate": 0.001}

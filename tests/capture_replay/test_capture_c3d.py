@@ -113,6 +113,16 @@ def test_missing_markers_are_listed(tmp_path):
     with pytest.raises(RecordingError) as err:
         read_c3d(_write(tmp_path, markers=markers))
     assert "LTOE" in err.value.what and "RELB" in err.value.what and err.value.where == "POINT:LABELS"
+    assert "SACR" not in err.value.what  # the pelvis's back is there: not named among the missing
+
+
+def test_a_missing_pelvis_back_names_either_marker_set(tmp_path):
+    markers = _markers()
+    for name in ("LPSI", "RPSI", "SACR"):
+        markers.pop(name, None)
+    with pytest.raises(RecordingError) as err:
+        read_c3d(_write(tmp_path, markers=markers))
+    assert "['SACR']" in err.value.what and "LPSI and RPSI, or SACR" in err.value.what
 
 
 def test_infinite_coordinates_are_rejected_with_the_frame(tmp_path):

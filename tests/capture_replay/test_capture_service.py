@@ -132,3 +132,124 @@ def test_mimic_replay_gives_up_when_capture_replay_dies_under_it(restarted, rout
     finally:
         if cli.poll() is None:
             cli.kill()
+
+
+def test_frames_carry_the_files_own_frame_numbers_across_frames_without_the_body(tmp_path, session, start_service, collect):
+    """An NTU file whose body is missing in frames 3-5 (empty frames, tracking lost): the frames sent
+    are numbered as in the file, so a user can match them to the file and its labels."""
+    path, pos = _ntu(tmp_path, n=12)
+    seq = SkeletonSequence.from_positions(pos, 30.0)
+    keep = [0, 1, 2, 6, 7, 8, 9, 10, 11]
+    gappy = SkeletonSequence(seq.positions[keep], seq.tracking[keep], seq.times[keep], seq.hand_left[keep], seq.hand_right[keep],
+                             seq.hand_left_confidence[keep], seq.hand_right_confidence[keep])
+    write_ntu_skeleton(gappy, path)
+    start_service(*SERVICE)
+    frames = collect("mimic/capture/skeleton")
+    time.sleep(0.3)
+    assert query_json(session, "mimic/service/capture-replay/replay", {"path": str(path), "timing": {"speed": 4}})["ok"]
+    got = [codec.decode(p, SkeletonFrame) for _, p, _ in frames.wait_for(len(keep), 10)]
+    assert [m.frame_index for m in got] == keep
+    np.testing.assert_allclose(got[3].positions(), pos[6], atol=1e-6)
+
+
+def test_the_reply_names_the_bodies_not_replayed(tmp_path, session, start_service):
+    """Kinect v2 gives a person tracked again a new body id: the reply says which bodies were left out."""
+    from services.capture_replay.readers import read_ntu_skeleton
+
+    path, pos = _ntu(tmp_path, n=20)
+    lines = path.read_text().splitlines()
+    two = tmp_path / "two.skeleton"
+    # frames 0-4 hold a second body (id 7): the file's body lines are per frame "1", body line, "25", 25 joints
+    out, i, frame = [lines[0]], 1, 0
+    while i < len(lines):
+        count = int(lines[i])
+        block = lines[i + 1:i + 1 + 27 * count]
+        if frame < 5:
+            other = [" ".join(["7", *b.split()[1:]]) if j == 0 else b for j, b in enumerate(block[:27])]
+            out += [str(count + 1), *block, *other]
+        else:
+            out += [str(count), *block]
+        i, frame = i + 1 + 27 * count, frame + 1
+    two.write_text("\n".join(out) + "\n")
+    assert read_ntu_skeleton(two).extras["bodies"][7] == 5
+    start_service(*SERVICE)
+    reply = query_json(session, "mimic/service/capture-replay/replay", {"path": str(two), "timing": {"speed": 10}})
+    assert reply["ok"] and reply["result"]["other_bodies"] == {"7": 5}
+
+
+def test_a_replay_whose_owner_has_no_token_is_refused_and_a_stop_for_another_replay_is_ignored(session, start_service, collect):
+    svc = start_service(*SERVICE)
+    status = collect("mimic/capture/status")
+    refused = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "owner": "gone-client"})
+    assert not refused["ok"] and "no liveliness token" in refused["error"]
+    reply = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"loop": True}})
+    assert reply["ok"]
+    assert query_json(session, "mimic/service/capture-replay/stop", {"replay_id": "someone-else"}) == {"ok": True, "result": {"stopped": False}}
+    time.sleep(0.5)
+    assert "stopped" not in [s.state for s in _status(status.samples)]
+    assert query_json(session, "mimic/service/capture-replay/stop", {"replay_id": reply["result"]["replay_id"]})["result"]["stopped"]
+    assert svc.proc.poll() is None
+
+
+def _cli_replay(router: str):
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    cli = subprocess.Popen([sys.executable, "-m", "shared.cli", "replay", "deepmimic:walk", "--loop", "--router", router],
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert cli.stdout.readline().startswith("replaying deepmimic:walk"), "the replay did not start"
+    return cli
+
+
+def _frames_stop(frames, within_s: float = 5.0) -> bool:
+    """No new frame for 1 s, within ``within_s``."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        n = len(frames.samples)
+        time.sleep(1.0)
+        if len(frames.samples) == n:
+            return True
+    return False
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
+def test_mimic_replay_ended_by_a_signal_stops_its_replay(sig, router, session, start_service, collect):
+    """kill, or a closed terminal: the command stops its replay as Ctrl-C does (before, a looping
+    replay went on for nobody)."""
+    import signal
+
+    start_service(*SERVICE)
+    frames, status = collect("mimic/capture/skeleton"), collect("mimic/capture/status")
+    cli = _cli_replay(router)
+    try:
+        time.sleep(1.0)
+        cli.send_signal(getattr(signal, sig))
+        assert cli.wait(15) == 130
+        assert "replay stopped" in cli.stdout.read()
+        assert _frames_stop(frames)
+        assert "stopped" in [s.state for s in _status(status.samples)]
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+
+
+def test_a_replay_stops_when_the_client_following_it_is_killed(router, session, start_service, collect):
+    """SIGKILL leaves the client no clean-up: its liveliness token goes with its session, and
+    capture-replay stops the replay it owned."""
+    import signal
+
+    start_service(*SERVICE)
+    frames, status = collect("mimic/capture/skeleton"), collect("mimic/capture/status")
+    cli = _cli_replay(router)
+    try:
+        time.sleep(1.0)
+        cli.send_signal(signal.SIGKILL)
+        cli.wait(10)
+        assert _frames_stop(frames, 10.0)
+        last = _status(status.samples)[-1]
+        assert last.state == "stopped" and "client is gone" in last.detail, last
+    finally:
+        if cli.poll() is None:
+            cli.kill()

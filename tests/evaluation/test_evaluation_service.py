@@ -41,3 +41,27 @@ def test_similarity_is_one_for_the_robots_own_pose_and_drops_for_another(session
     skeleton.put(b"\x92\x01\x02")
     time.sleep(0.3)
     assert svc.health(session)["rejected"]["mimic/capture/skeleton"] == 1
+
+
+def test_a_jaco2_state_on_the_naos_topic_is_rejected_not_judged(session, start_service, collect):
+    """Before, evaluation kept it as the robot's pose and scored the next frame against it."""
+    from shared.messages import RobotState
+    from shared.robots.jaco2 import JACO2_JOINTS
+
+    svc = start_service(*SERVICE, "--against", "auto")
+    reports = collect("mimic/nao/similarity")
+    state = session.declare_publisher("mimic/nao/state")
+    targets = session.declare_publisher("mimic/nao/targets")
+    skeleton = session.declare_publisher("mimic/capture/skeleton")
+    time.sleep(0.3)
+    targets.put(_targets(POSE))
+    state.put(codec.encode(RobotState.build(robot="jaco2", sim_time_s=0.5, names=JACO2_JOINTS,
+                                            positions=(3.1, 3.0, 2.0, 1.0, 0.5, 0.0), velocities=(0.0,) * 6)))
+    time.sleep(0.2)
+    skeleton.put(_skeleton(0, POSE))
+    got = [codec.decode(p, SimilarityReport) for _, p, _ in reports.wait_for(1)]
+    assert got and got[0].against == "targets" and got[0].wbf > 0.999999
+    health = svc.health(session)
+    assert health["rejected"]["mimic/nao/state"] == 1
+    assert any("'jaco2'" in r for r in health["last_rejections"])
+    assert svc.proc.poll() is None

@@ -146,7 +146,8 @@ def read_c3d(path: str | Path, *, placement: Placement = Placement()) -> Skeleto
     pelvis_back = ("LPSI", "RPSI") if {"LPSI", "RPSI"} <= markers.keys() else ("SACR",)
     missing = [name for name in MARKERS + pelvis_back if name not in markers]
     if missing:
-        raise RecordingError(path, "POINT:LABELS", f"Plug-in Gait markers missing: {missing} (LPSI+RPSI or SACR); the file has {sorted(markers)}")
+        back = " (the pelvis's back: LPSI and RPSI, or SACR)" if set(missing) & {"LPSI", "RPSI", "SACR"} else ""
+        raise RecordingError(path, "POINT:LABELS", f"Plug-in Gait markers missing: {missing}{back}; the file has {sorted(markers)}")
     joints = kinect_joints(markers)
     gap = np.isnan(joints).any(axis=2)
     tracking = np.where(gap, TrackingState.NOT_TRACKED, TrackingState.TRACKED).astype(np.int8)

@@ -55,5 +55,5 @@ def read_mimic_log(path: str | Path, *, body: int | None = None) -> SkeletonSequ
         contacts=np.array([contacts[f.frame_index] for f in frames]) if have_contacts else None,
         body_id=body,
         source=str(path),
-        extras={"frame_index": [f.frame_index for f in frames]},
+        extras={"frame_index": [f.frame_index for f in frames], "bodies": {i: ids.count(i) for i in sorted(set(ids))}},
     )
