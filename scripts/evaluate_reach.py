@@ -33,17 +33,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", default=None, help=f"saved policy folder (default {DEFAULT_POLICY} if present; 'none': no learned policy)")
     parser.add_argument("--baseline", choices=["dls", "none"], default="none",
                         help="also evaluate a baseline planner (dls: damped-least-squares Jacobian controller)")
-    parser.add_argument("--per-octant", type=int, default=200, help="reaches per octant (seed Table 5: 200)")
-    parser.add_argument("--heldout", type=int, default=1000, help="held-out targets over all octants")
-    parser.add_argument("--seed", type=int, default=EVAL_SEED, help="target sampling seed (not training's)")
-    parser.add_argument("--out", default="runs/reach_eval", help="folder for reach_eval.{md,json} and figures")
+    parser.add_argument("--per-octant", type=int, default=200, help="reaches per octant, ≥ 0 (default 200, seed Table 5)")
+    parser.add_argument("--heldout", type=int, default=1000, help="held-out targets over all octants, ≥ 0 (default 1000)")
+    parser.add_argument("--seed", type=int, default=EVAL_SEED, help=f"target sampling seed, not training's (default {EVAL_SEED})")
+    parser.add_argument("--out", default="runs/reach_eval",
+                        help="folder for reach_eval.{md,json} and figures (default runs/reach_eval); an earlier "
+                             "evaluation's files there are removed first")
     parser.add_argument("--stop-on", default="all_hold",
                         help=f"comma-separated planner stop rules, one evaluation each ({', '.join(STOP_CHOICES)}; "
                              "all_hold: stop at the first waypoint reached with every rule held, reached: within 1 cm, "
-                             "never: always T steps)")
+                             "never: always T steps; default all_hold)")
     parser.add_argument("--refine", default="on",
                         help="comma-separated: on (the policy's rollouts finished by the rule planner, as policy-inference "
-                             "runs them), off (the policy alone), or on,off")
+                             "runs them), off (the policy alone), or on,off (default on)")
     parser.add_argument("--no-rule-feasible", action="store_true",
                         help="skip the rule-feasible subsets (targets the rule planner finds a human-like pose for; "
                              "~20 ms per target to decide)")
@@ -55,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--region-elevation", type=float_pair, default=None, metavar="MIN,MAX",
                         help="override the region's elevation [rad] (negative MIN: --region-elevation=-0.35,0.85)")
     args = parser.parse_args(argv)
+    if args.per_octant < 0 or args.heldout < 0 or args.per_octant + args.heldout == 0:
+        parser.error(f"--per-octant and --heldout take counts ≥ 0, at least one > 0; got {args.per_octant} and {args.heldout}")
     stops = args.stop_on.split(",")
     if not stops or any(s not in STOP_CHOICES for s in stops):
         parser.error(f"--stop-on takes {', '.join(STOP_CHOICES)}; got {args.stop_on!r}")
@@ -76,18 +80,23 @@ def main(argv: list[str] | None = None) -> int:
     base = replace(base, rollout=replace(base.rollout, env=replace(base.rollout.env, region=region)))
     print(f"working region: {region.to_json()}")
     if policy_dir is not None:
+        from services.policy_inference.env import ReachEnv
         from services.policy_inference.policy import Policy  # torch: only when a policy is evaluated
 
         try:
-            planners.append(("ddpg_her", Policy.load(policy_dir)))
+            planners.append(("ddpg_her", Policy.load(policy_dir, env=ReachEnv(base.rollout.env))))
         except MimicError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     if args.baseline == "dls":
         planners.append(("dls", None))
     if not planners:
-        print(f"error: no policy at {DEFAULT_POLICY} and no --baseline; nothing to evaluate", file=sys.stderr)
+        why = "--policy none" if args.policy == "none" else f"no policy at {DEFAULT_POLICY}"
+        print(f"error: {why} and no --baseline; nothing to evaluate", file=sys.stderr)
         return 2
+    cleared = clear_outputs(Path(args.out))
+    if cleared:
+        print(f"removed {cleared} files of an earlier evaluation in {args.out}")
     reports = []
     for name, policy in planners:
         if policy is None:  # the DLS controller needs the planner's env model; any ReachEnv's is the same
@@ -113,6 +122,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def clear_outputs(out: Path) -> int:
+    """Remove an earlier evaluation's reach_eval.{json,md} and figures from ``out`` (their number), so the
+    folder never mixes two evaluations, even when this one stops half-way or makes other figures."""
+    stale = [out / "reach_eval.json", out / "reach_eval.md", *out.glob("fig17_elbow_wrist_*.png"),
+             *out.glob("fig18_beta1_distance_*.png")]
+    stale = [p for p in stale if p.is_file()]
+    for path in stale:
+        path.unlink()
+    return len(stale)
+
+
 def eval_region(policy_dir: str | None, radius: tuple[float, float] | None, elevation: tuple[float, float] | None):
     """The WorkingRegion to draw targets from: the policy's recorded one (or the default), with
     any explicit bound replacing its counterpart. MimicError for a malformed record or bad bounds."""
@@ -124,9 +144,12 @@ def eval_region(policy_dir: str | None, radius: tuple[float, float] | None, elev
     path = Path(policy_dir, "policy.json") if policy_dir is not None else None
     if path is not None and path.is_file():  # a missing policy is Policy.load's error to report
         try:
-            recorded = json.loads(path.read_text()).get("region")
-        except json.JSONDecodeError as exc:
+            stats = json.loads(path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise MimicError(f"{path}: not JSON ({exc})") from exc
+        if not isinstance(stats, dict):
+            raise MimicError(f"{path}: expected a JSON object, got a JSON {type(stats).__name__}")
+        recorded = stats.get("region")
         if recorded is not None:
             region = WorkingRegion.from_json(recorded)
     return replace(region, **{k: v for k, v in (("radius_m", radius), ("elevation_rad", elevation)) if v is not None})

@@ -49,6 +49,16 @@ OBSERVATION_SIZE = 11
 GOAL_SIZE = 3
 REACH_BOUND_M = 1.5  # |coordinate| bound of points in {B}: the arm reaches < 1.1 m from the base
 SHOULDER_M = np.array([0.0, 0.0, 0.2755])  # X2 up to the 1.6 mm ring offset: D1 above the base
+# Where the arm can put its end effector; policy-inference's goal checks (rollout.Workspace) and the
+# working region's bounds (WorkingRegion) both use these. Longest shoulder (X2) → end-effector
+# distance of the Jaco2 model [m] (0.9113, found by maximising |X_E − X2| over joints 2–6 from 30
+# starts; tests/reach/test_reach_rollout.py checks it).
+ARM_REACH_M = 0.9113
+BASE_COLUMN_RADIUS_M = 0.08  # base cylinder/link 1 radius 0.04 + palm radius 0.04
+BASE_COLUMN_TOP_M = 0.3155  # shoulder height + link 1's capsule radius 0.04
+# A region may reach this far past ARM_REACH_M: a target there still ends within the 1 cm success
+# radius of a fully stretched arm (the measured G1–G4 variant trains on radius 0.45–0.92 m).
+REGION_REACH_MARGIN_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -88,12 +98,40 @@ class WorkingRegion:
             raise MimicError(f"working region elevation must be MIN,MAX [rad] with −π/2 ≤ MIN < MAX ≤ π/2; got {el}")
         if not 0.0 <= self.azimuth_margin_rad < np.pi / 4:
             raise MimicError(f"azimuth margin must be in [0, π/4) rad; got {self.azimuth_margin_rad}")
+        if r[1] > ARM_REACH_M + REGION_REACH_MARGIN_M:
+            raise MimicError(f"working region radius {r} m holds targets beyond the arm's reach: it reaches "
+                             f"{ARM_REACH_M} m from the shoulder, so MAX ≤ {ARM_REACH_M + REGION_REACH_MARGIN_M:.4f} m "
+                             "(policy-inference rejects goals farther out)")
+        column = self._in_base_column(r, el)
+        if column is not None:
+            raise MimicError(f"working region radius {r} m, elevation {el} rad holds targets inside the base column "
+                             f"(e.g. {column[0]:.3f} m from the base axis at z = {column[1]:.3f} m; the column is "
+                             f"{BASE_COLUMN_RADIUS_M} m wide up to z = {BASE_COLUMN_TOP_M} m, where policy-inference "
+                             "rejects goals); raise MIN or the elevation")
         # the highest point of the sector must clear the table, or no target can ever be sampled
         if SHOULDER_M[2] + r[1] * math.sin(el[1]) < self.min_height_m:
             raise MimicError(f"working region radius {r} m, elevation {el} rad lies wholly below "
                              f"{self.min_height_m} m above the table")
         object.__setattr__(self, "radius_m", (float(r[0]), float(r[1])))
         object.__setattr__(self, "elevation_rad", (float(el[0]), float(el[1])))
+
+    def _in_base_column(self, r: tuple[float, float], el: tuple[float, float]) -> tuple[float, float] | None:
+        """A (distance from the base axis, z) [m] of the sector that lies inside the base column, or None.
+
+        Checked on a 64 × 64 grid of the sector's radius and elevation (its boundary included), keeping
+        the points the sampler can draw (above min_height_m): the column is a box in the (radial, z)
+        plane and the sector an annulus piece there, so a grid this fine finds any overlap wider than
+        a few mm.
+        """
+        radius = np.linspace(r[0], r[1], 64)[:, None]
+        elevation = np.linspace(el[0], el[1], 64)[None, :]
+        radial = radius * np.cos(elevation)
+        z = SHOULDER_M[2] + radius * np.sin(elevation)
+        inside = (radial < BASE_COLUMN_RADIUS_M) & (z < BASE_COLUMN_TOP_M) & (z >= self.min_height_m)
+        if not inside.any():
+            return None
+        i, j = np.argwhere(inside)[0]
+        return float(radial[i, j]), float(z[i, j])
 
     def to_json(self) -> dict:
         """The bounds as a policy's metadata records them (``from_json`` reads them back)."""

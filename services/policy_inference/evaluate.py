@@ -185,6 +185,10 @@ def _pct(x: float | None) -> str:
     return "–" if x is None else f"{100 * x:.2f} %"
 
 
+def _cm(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.2f} cm"
+
+
 def _rng(r: list[float] | None) -> str:
     return "–" if r is None else f"[{r[0]:.2f}, {r[1]:.2f}]"
 
@@ -209,9 +213,13 @@ def markdown(reports: list[dict]) -> str:
             d = rep["rule_infeasible_dropped"]
             out.append(f"\n{rep['policy']}: rule-feasible sets drop the {d['octants']} per-octant and {d['heldout']} held-out "
                        "targets for which the rule planner finds no human-like pose.")
+    # the rule columns count successes; the error and refined columns every reach of the set (over the
+    # successes alone the error would say little: a success ends within 1 cm by definition)
     out += ["", "### Human rules among successes: held at every step after the start / kept once held / at the end", "",
+            "Error and refined columns: over all reaches of the set, successes or not.", "",
             "| planner | set | " + " | ".join(HUMAN_RULES)
-            + " | all at end | all kept once held + at end | all at every step | median error | p95 error | refined |",
+            + " | all at end | all kept once held + at end | all at every step | median error (all reaches) "
+              "| p95 error (all reaches) | refined (all reaches) |",
             "|---|---|" + "---|" * (len(HUMAN_RULES) + 6)]
     for rep in reports:
         sets = [("octants", rep["octants_all"]), ("held-out", rep["heldout"])]
@@ -223,7 +231,7 @@ def markdown(reports: list[dict]) -> str:
             err = s["final_error_m"]
             out.append(f"| {rep['policy']} | {label} | " + " | ".join(cells)
                        + f" | {_pct(s['at_end_rate']['all_hold'])} | {_pct(s['all_kept_rate'])} | {_pct(s['humanlike_rate'])}"
-                       + f" | {100 * err['median']:.2f} cm | {100 * err['p95']:.2f} cm | {_pct(s.get('refined_rate'))} |")
+                       + f" | {_cm(err['median'])} | {_cm(err['p95'])} | {_pct(s.get('refined_rate'))} |")
     out += ["", "### Joint ranges [rad] over the waypoints (seed 0 Table 3)", "",
             "| planner | target | success | error | steps: policy + refined | joint 1 | joint 2 | joint 3 | joint 4 | joint 5 | joint 6 |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]

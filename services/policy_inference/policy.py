@@ -10,6 +10,7 @@ MLP itself. Both compute the same float32/float64 operations (tests compare them
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,8 @@ from shared.errors import ModelError
 ACTOR_FILE = "actor.pt"
 STATS_FILE = "policy.json"
 FORMAT = "mimic.ddpg_her_actor/1"
+REQUIRED_STATS = ("obs_dim", "goal_dim", "action_dim", "obs_mean", "obs_std", "goal_mean", "goal_std",
+                  "delta_mean", "delta_std", "clip_obs", "norm_clip", "goal_delta", "action_low", "action_high", "ddpg")
 
 
 def save_policy(agent: DDPGAgent, out_dir: Path, action_low: np.ndarray, action_high: np.ndarray,
@@ -44,6 +47,49 @@ def save_policy(agent: DDPGAgent, out_dir: Path, action_low: np.ndarray, action_
     }
     (out_dir / STATS_FILE).write_text(json.dumps(stats, indent=1))
     return out_dir
+
+
+def _actor_weights(state: object, actor_path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (weight.T, bias) of each Linear layer of an actor state_dict, in order.
+
+    Raises:
+        ModelError: ``state`` is not a state_dict of numbered Linear layers.
+    """
+    if not isinstance(state, dict) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ModelError(f"{actor_path}: expected the actor's state_dict (layer name -> tensor), got {type(state).__name__}")
+    try:
+        linear = sorted({int(k.split(".")[0]) for k in state if k.endswith(".weight")})
+        weights = [(state[f"{i}.weight"].numpy().T.copy(), state[f"{i}.bias"].numpy().copy()) for i in linear]
+    except (KeyError, ValueError) as exc:
+        raise ModelError(f"{actor_path}: not the layers of a mimic actor ({type(exc).__name__}: {exc})") from exc
+    if not weights or any(w.ndim != 2 or b.ndim != 1 for w, b in weights):
+        raise ModelError(f"{actor_path}: expected Linear layers (2-D weights, 1-D biases)")
+    return weights
+
+
+def _check_sizes(stats: dict, weights: list[tuple[np.ndarray, np.ndarray]], stats_path: Path, actor_path: Path) -> None:
+    """Raise ModelError when the statistics and the layers disagree with the dimensions policy.json declares."""
+    try:
+        obs, goal, action = (int(stats[k]) for k in ("obs_dim", "goal_dim", "action_dim"))
+        sizes = {k: len(stats[k]) for k in ("obs_mean", "obs_std", "goal_mean", "goal_std", "delta_mean", "delta_std",
+                                           "action_low", "action_high")}
+        log_distance = bool(stats["ddpg"].get("log_distance", False))
+        if log_distance:
+            sizes.update({k: len(stats[k]) for k in ("dist_mean", "dist_std")})
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ModelError(f"{stats_path}: malformed field ({type(exc).__name__}: {exc})") from exc
+    want = {"obs": obs, "goal": goal, "delta": goal, "action": action, "dist": 1}
+    wrong = [f"{k} has {n} entries, expected {want[k.split('_')[0]]}" for k, n in sizes.items() if n != want[k.split("_")[0]]]
+    if wrong:
+        raise ModelError(f"{stats_path}: sizes do not match obs_dim {obs}, goal_dim {goal}, action_dim {action}: {'; '.join(wrong)}")
+    in_dim = obs + goal * (2 if stats["goal_delta"] else 1) + int(log_distance)
+    widths = [in_dim] + [b.shape[0] for _, b in weights]
+    for i, (w, b) in enumerate(weights):
+        if w.shape != (widths[i], b.shape[0]):
+            raise ModelError(f"{actor_path}: layer {i} maps {w.shape[0]} -> {w.shape[1]} with {b.shape[0]} biases, expected "
+                             f"{widths[i]} inputs ({'the observation features' if i == 0 else 'the previous layer'})")
+    if widths[-1] != action:
+        raise ModelError(f"{actor_path}: the last layer has {widths[-1]} outputs, expected action_dim {action}")
 
 
 class Policy:
@@ -75,23 +121,60 @@ class Policy:
                         np.cos(theta).tolist(), np.sin(theta).tolist())
 
     @classmethod
-    def load(cls, directory: Path | str) -> Policy:
-        """Read ``actor.pt`` and ``policy.json`` from ``directory``.
+    def load(cls, directory: Path | str, env: object | None = None) -> Policy:
+        """Read ``actor.pt`` and ``policy.json`` from ``directory``; with ``env`` (a goal env), also
+        check the policy's sizes against its spaces.
+
+        A damaged or mismatched policy would otherwise load and fail on the first goal (a broadcast
+        error deep in the forward pass) or crash the service at start, so every fault a file can
+        carry is turned into one ModelError naming the file and what is wrong.
 
         Raises:
-            ModelError: a file is missing or is not a mimic DDPG+HER actor.
+            ModelError: a file is missing, unreadable, or not a mimic DDPG+HER actor of consistent
+                sizes (and, with ``env``, of the env's sizes).
         """
         directory = Path(directory)
+        stats_path, actor_path = directory / STATS_FILE, directory / ACTOR_FILE
         try:
-            stats = json.loads((directory / STATS_FILE).read_text())
-            state = torch.load(directory / ACTOR_FILE, map_location="cpu", weights_only=True)
-        except (OSError, json.JSONDecodeError, RuntimeError) as exc:
+            stats = json.loads(stats_path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ModelError(f"{directory}: expected {ACTOR_FILE} and {STATS_FILE} of a saved policy: {exc}") from exc
+        if not isinstance(stats, dict):
+            raise ModelError(f"{stats_path}: expected a JSON object, got a JSON {type(stats).__name__}")
         if stats.get("format") != FORMAT:
-            raise ModelError(f"{directory / STATS_FILE}: format {stats.get('format')!r}, expected {FORMAT!r}")
-        linear = sorted({int(k.split(".")[0]) for k in state if k.endswith(".weight")})
-        weights = [(state[f"{i}.weight"].numpy().T.copy(), state[f"{i}.bias"].numpy().copy()) for i in linear]
-        return cls(weights, stats)
+            raise ModelError(f"{stats_path}: format {stats.get('format')!r}, expected {FORMAT!r}")
+        missing = [k for k in REQUIRED_STATS if k not in stats]
+        if missing:
+            raise ModelError(f"{stats_path}: missing field(s) {', '.join(missing)}")
+        try:
+            # weights_only refuses anything but tensors (a checkpoint.pt, which pickles numpy state, too);
+            # a truncated or random file fails inside torch's zip or pickle reader with one of these
+            state = torch.load(actor_path, map_location="cpu", weights_only=True)
+        except (OSError, EOFError, RuntimeError, ValueError, pickle.UnpicklingError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ModelError(f"{actor_path}: not an actor state_dict saved by mimic train ({first})") from exc
+        weights = _actor_weights(state, actor_path)
+        _check_sizes(stats, weights, stats_path, actor_path)
+        try:
+            policy = cls(weights, stats)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ModelError(f"{stats_path}: malformed field ({type(exc).__name__}: {exc})") from exc
+        if env is not None:
+            policy.check_env(env, stats_path)
+        return policy
+
+    def check_env(self, env: object, where: object = STATS_FILE) -> None:
+        """Raise ModelError unless the policy's observation, goal and action sizes are ``env``'s.
+
+        Raises:
+            ModelError: naming each size that differs (the policy's and the env's).
+        """
+        spaces = env.observation_space
+        expected = {"obs_dim": spaces["observation"].shape[0], "goal_dim": spaces["desired_goal"].shape[0],
+                    "action_dim": env.action_space.shape[0]}
+        diff = [f"{k} {self.stats[k]} (the env's is {v})" for k, v in expected.items() if int(self.stats[k]) != v]
+        if diff:
+            raise ModelError(f"{where}: the policy does not fit the reach env: {'; '.join(diff)}")
 
     def features(self, obs: np.ndarray, achieved: np.ndarray, goal: np.ndarray) -> np.ndarray:
         c, n = self.clip_obs, self.norm_clip

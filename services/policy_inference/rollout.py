@@ -18,13 +18,10 @@ import mujoco
 import numpy as np
 
 from services.policy_inference.demos import DemoSettings, RulePlanner
-from services.policy_inference.env import SHOULDER_M, ReachEnv, ReachSettings
+from services.policy_inference.env import ARM_REACH_M, BASE_COLUMN_RADIUS_M, BASE_COLUMN_TOP_M, SHOULDER_M, ReachEnv, ReachSettings
 from shared.errors import MimicError
 from shared.robots.jaco2 import JACO2_JOINTS
 
-# Longest shoulder (X2) → end-effector distance of the Jaco2 model [m] (0.9113, found by
-# maximising |X_E − X2| over joints 2–6 from 30 starts; tests/reach/test_reach_rollout.py checks it).
-ARM_REACH_M = 0.9113
 HUMAN_RULES = ("angles_ok", "omega_ok", "order_ok", "beta_ok")  # eqs. 3, 9, 14–15, 16–17
 END_RULES = ("reached", *HUMAN_RULES, "all_hold")
 STOP_CHOICES = ("all_hold", "reached", "never")
@@ -50,8 +47,8 @@ class Workspace:
 
     shoulder_m: tuple[float, float, float] = tuple(SHOULDER_M)  # X2 up to its 1.6 mm ring offset
     reach_m: float = ARM_REACH_M
-    column_radius_m: float = 0.08  # base cylinder/link 1 radius 0.04 + palm radius 0.04
-    column_top_m: float = 0.3155  # shoulder height + link 1's capsule radius 0.04
+    column_radius_m: float = BASE_COLUMN_RADIUS_M
+    column_top_m: float = BASE_COLUMN_TOP_M
     min_height_m: float = 0.02  # table top z = 0 + a finger capsule's clearance
 
     def validate(self, goal: object) -> np.ndarray:

@@ -11,8 +11,10 @@ outside what was learned and evaluated. The waypoints therefore start with that 
 A goal is rejected — ``jaco2/goal_status`` state "rejected" with the reason, a health count by
 reason, and no waypoints — when it cannot be decoded (wrong schema, NaN, missing fields; answered
 when its ``goal_id`` can still be read), lies outside the arm's workspace (beyond reach, inside
-the base column, below the table: `rollout.Workspace`), the rollout ends in a collision, or no
-policy could be loaded at start.
+the base column, below the table: `rollout.Workspace`), the rollout ends in a collision, no
+policy could be loaded at start (missing, unreadable, damaged, or of other sizes than the env's:
+`Policy.load`, `Policy.check_env`), or planning raised (reason "internal", also the service's
+last_error).
 
 A rollout that ends with a human rule broken is finished by the rule planner (``--refine``, on by
 default; `rollout.refine`): the waypoints then hold the policy's steps up to a hand-over waypoint
@@ -88,7 +90,9 @@ class PolicyInference:
                 from services.policy_inference.policy import Policy  # torch: only this host imports it
 
                 policy = Policy.load(settings.policy)
-                self.planner = ReachPlanner(policy, rollout)
+                planner = ReachPlanner(policy, rollout)
+                policy.check_env(planner.env, settings.policy / "policy.json")  # sizes, before any goal
+                self.planner = planner
                 node.detail["policy"] = str(settings.policy)
                 node.detail["policy_command"] = policy.stats.get("command", "")
             except MimicError as exc:
@@ -125,6 +129,12 @@ class PolicyInference:
         except GoalRejected as exc:
             self.node.reject(self.goal_key, f"goal {goal.goal_id}: {exc.reason}: {exc.detail}")
             self._rejected(goal.goal_id, exc.reason, exc.detail, origin)
+            return
+        except Exception as exc:  # noqa: BLE001 - a planner fault must still answer the goal, or its sender waits to its timeout
+            log.exception("goal %s: planning failed", goal.goal_id)
+            detail = f"planning failed ({type(exc).__name__}: {exc})"
+            self.node.error(f"goal {goal.goal_id}: {detail}")
+            self._rejected(goal.goal_id, "internal", detail, origin)
             return
         plan_ms = 1e3 * (time.perf_counter() - started)
         if result.collision:

@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -119,13 +121,46 @@ class TrainConfig:
 
 @dataclass
 class TrainResult:
-    """What a run produced: the log rows, the agent, and where files went."""
+    """What a run produced: the log rows, the agent, and where files went (``resumed_from``: the
+    steps its checkpoint had done, None for a fresh run)."""
 
     rows: list[dict]
     agent: DDPGAgent
     out_dir: Path
     train_s: float
     steps: int
+    resumed_from: int | None = None
+
+
+class TrainingInterrupted(MimicError):
+    """Ctrl-C stopped a run; a checkpoint (and policy/) of the last whole episode was saved first."""
+
+    def __init__(self, steps: int, checkpoint: Path) -> None:
+        self.steps, self.checkpoint = steps, checkpoint
+        super().__init__(f"interrupted at step {steps}; checkpoint saved to {checkpoint}")
+
+
+class _StopRequest:
+    """The first SIGINT asks the loop to stop at the end of the episode (so the checkpoint is one an
+    uninterrupted run passes through, and --resume continues exactly); a second one interrupts at once.
+    Only in the main thread, where Python delivers signals; elsewhere Ctrl-C is left as it is."""
+
+    def __init__(self) -> None:
+        self.asked = False
+        self._previous = None
+
+    def __enter__(self) -> _StopRequest:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._ask)
+        return self
+
+    def _ask(self, signum, frame) -> None:
+        self.asked = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
 
 
 def rollout(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int, horizon: int) -> dict:
@@ -262,6 +297,7 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
             raise MimicError(f"demo_episodes = {config.demo_episodes} needs a make_demos function")
         demos = demo_buffer(config.demo_episodes)
     ckpt = out_dir / CHECKPOINT
+    resumed_from = None
     if resume:
         if not ckpt.exists():
             raise MimicError(f"{ckpt}: no checkpoint to resume from (train without --resume first)")
@@ -272,6 +308,7 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
         rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
         s = saved["loop"]
+        resumed_from = int(s["steps"])
         if saved.get("demos") is not None:  # the run's demonstrations, as generated at its start
             demos = demo_buffer(saved["demos"]["size"])
             demos.load(saved["demos"])
@@ -307,45 +344,55 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
             return rng.uniform(-1.0, 1.0, dims[2]).astype(np.float32)
         return agent.act(ob["observation"], ob["achieved_goal"], ob["desired_goal"], rng)
 
-    while s["steps"] < config.steps:
-        progress_steps[0] = s["steps"]
-        t0 = time.perf_counter()
-        ep = rollout(env, explore, int(rng.integers(2**31)), horizon)
-        slot = buffer.store_episode(ep["obs"], ep["ag"], ep["goal"], ep["action"], ep["reward"],
-                                    ep["terminal"], ep["infos"])
-        # Normalisers see the same relabelled goal distribution the nets are trained on (baselines).
-        norm = buffer.sample(len(ep["action"]) * 2, rng, episodes=np.array([slot]))
-        agent.update_normalizers(norm.obs, norm.ag, norm.goal)
-        for _ in range(config.updates_per_episode):
-            batch = buffer.sample(config.ddpg.batch_size, rng)
-            if demos is None:
-                s["losses"].append(agent.update(batch))
-            else:
-                index = demos.sample_index(config.demo_batch_size, rng)
-                s["losses"].append(agent.update(batch, demos.gather(index), demo_bc=index.goal_t < 0))
-        agent.update_targets()
-        s["steps"] += len(ep["action"])
-        s["episodes"] += 1
-        s["returns"].append(float(ep["reward"].sum()))
-        s["train_s"] += time.perf_counter() - t0
-        bar.update(min(len(ep["action"]), max(0, config.steps - bar.n)))  # whole episodes: the last may run past --steps
-        if s["steps"] >= s["next_eval"] or s["steps"] >= config.steps:
-            s["next_eval"] += config.eval_every
-            row = log_eval(eval_env, agent, config, horizon, s, out_dir)
-            bar.set_postfix(success=f"{row['success']:.2f}", dist_cm=f"{100 * row['final_dist_median_m']:.1f}")
-            if row["success"] > s["best"]:
-                s["best"] = row["success"]
-                save_policy(agent, out_dir / "best", env.action_space.low, env.action_space.high,
-                            {**meta, "eval": row})
-        if s["steps"] >= s["next_ckpt"] or s["steps"] >= config.steps:
-            s["next_ckpt"] += config.checkpoint_every or config.steps
-            torch.save({"agent": agent.state_dict(), "buffer": buffer.state(), "rng": rng.bit_generator.state,
-                        "torch_rng": torch.get_rng_state(), "loop": s, "config": asdict(config),
-                        "demos": demos.state() if demos is not None else None}, ckpt)
+    def save_checkpoint() -> None:
+        torch.save({"agent": agent.state_dict(), "buffer": buffer.state(), "rng": rng.bit_generator.state,
+                    "torch_rng": torch.get_rng_state(), "loop": s, "config": asdict(config),
+                    "demos": demos.state() if demos is not None else None}, ckpt)
+
+    with _StopRequest() as stop:
+        while s["steps"] < config.steps:
+            progress_steps[0] = s["steps"]
+            t0 = time.perf_counter()
+            ep = rollout(env, explore, int(rng.integers(2**31)), horizon)
+            slot = buffer.store_episode(ep["obs"], ep["ag"], ep["goal"], ep["action"], ep["reward"],
+                                        ep["terminal"], ep["infos"])
+            # Normalisers see the same relabelled goal distribution the nets are trained on (baselines).
+            norm = buffer.sample(len(ep["action"]) * 2, rng, episodes=np.array([slot]))
+            agent.update_normalizers(norm.obs, norm.ag, norm.goal)
+            for _ in range(config.updates_per_episode):
+                batch = buffer.sample(config.ddpg.batch_size, rng)
+                if demos is None:
+                    s["losses"].append(agent.update(batch))
+                else:
+                    index = demos.sample_index(config.demo_batch_size, rng)
+                    s["losses"].append(agent.update(batch, demos.gather(index), demo_bc=index.goal_t < 0))
+            agent.update_targets()
+            s["steps"] += len(ep["action"])
+            s["episodes"] += 1
+            s["returns"].append(float(ep["reward"].sum()))
+            s["train_s"] += time.perf_counter() - t0
+            bar.update(min(len(ep["action"]), max(0, config.steps - bar.n)))  # whole episodes: the last may run past --steps
+            if s["steps"] >= s["next_eval"] or s["steps"] >= config.steps:
+                s["next_eval"] += config.eval_every
+                row = log_eval(eval_env, agent, config, horizon, s, out_dir)
+                bar.set_postfix(success=f"{row['success']:.2f}", dist_cm=f"{100 * row['final_dist_median_m']:.1f}")
+                if row["success"] > s["best"]:
+                    s["best"] = row["success"]
+                    save_policy(agent, out_dir / "best", env.action_space.low, env.action_space.high,
+                                {**meta, "eval": row})
+            if s["steps"] >= s["next_ckpt"] or s["steps"] >= config.steps:
+                s["next_ckpt"] += config.checkpoint_every or config.steps
+                save_checkpoint()
+            if stop.asked and s["steps"] < config.steps:
+                bar.close()
+                save_checkpoint()
+                save_policy(agent, out_dir / "policy", env.action_space.low, env.action_space.high,
+                            {**meta, "eval": s["rows"][-1] if s["rows"] else {}})
+                raise TrainingInterrupted(s["steps"], ckpt)
     bar.close()
     last = s["rows"][-1] if s["rows"] else {}
     save_policy(agent, out_dir / "policy", env.action_space.low, env.action_space.high, {**meta, "eval": last})
-    return TrainResult(s["rows"], agent, out_dir, s["train_s"], s["steps"])
+    return TrainResult(s["rows"], agent, out_dir, s["train_s"], s["steps"], resumed_from)
 
 
 def check_resumable(saved: dict | None, config: TrainConfig, ckpt: Path) -> None:
@@ -360,10 +407,13 @@ def check_resumable(saved: dict | None, config: TrainConfig, ckpt: Path) -> None
     # steps may grow; demo_episodes follows steps in reach_config, and a resumed run keeps the
     # demonstrations stored in its checkpoint
     free = ("steps", "demo_episodes")
+    flat = lambda d: {**{k: v for k, v in d.items() if k != "ddpg"},  # noqa: E731 - ddpg.<option>: named one by one
+                      **{f"ddpg.{k}": v for k, v in d.get("ddpg", {}).items()}}
+    now, saved = flat(now), flat(saved)
     diff = sorted(k for k in set(now) | set(saved) if k not in free and now.get(k) != saved.get(k))
     if diff:
-        raise MimicError(f"{ckpt}: checkpoint was trained with other settings ({', '.join(diff)}: "
-                         f"{[saved.get(k) for k in diff]} there, {[now.get(k) for k in diff]} now)")
+        raise MimicError(f"{ckpt}: checkpoint was trained with other settings ("
+                         + "; ".join(f"{k}: {saved.get(k)} there, {now.get(k)} now" for k in diff) + ")")
 
 
 def log_eval(env: gym.Env, agent: DDPGAgent, config: TrainConfig, horizon: int, s: dict, out_dir: Path) -> dict:
@@ -586,13 +636,29 @@ def run_reach(args: argparse.Namespace) -> int:
     # demonstration options (shared/cli/train.py): None keeps reach_config's default
     overrides.update({k: getattr(args, k) for k in DEMO_OPTIONS if getattr(args, k, None) is not None})
     load_before, t0 = os.getloadavg(), time.perf_counter()
+    out = Path(args.out)
     try:
         region, region_cli = reach_region(getattr(args, "region_radius", None), getattr(args, "region_elevation", None))
+        if not args.resume:
+            check_fresh(out)
+        if args.export:
+            check_export(Path(args.export))
         result = train_reach(args.steps, args.seed, args.out, resume=args.resume, progress=not args.no_progress,
                              region=region, **overrides)
+    except TrainingInterrupted as exc:
+        print(f"mimic train reach: {exc}; continue with the same command and --resume")
+        return 130
+    except KeyboardInterrupt:  # before the loop (demonstrations), or a second Ctrl-C
+        ckpt = out / CHECKPOINT
+        where = f"the last checkpoint is {ckpt}" if ckpt.is_file() else "no checkpoint was saved"
+        print(f"mimic train reach: interrupted; {where}")
+        return 130
     except MimicError as exc:
         print(f"mimic train reach: {exc}")
         return 2
+    if result.resumed_from is not None and result.resumed_from >= args.steps:
+        print(f"mimic train reach: note: the run already had {result.resumed_from} steps, at least --steps "
+              f"{args.steps}; nothing more was trained (give a larger --steps to continue)")
     last = result.rows[-1]
     print(f"{result.steps} steps in {result.train_s:.0f} s: success {100 * last['success']:.1f} %, "
           f"median final error {100 * last['final_dist_median_m']:.2f} cm; policy in {result.out_dir / 'policy'}")
@@ -604,6 +670,33 @@ def run_reach(args: argparse.Namespace) -> int:
         where = export_policy(result, args.export, command, time.perf_counter() - t0, load_before, which)
         print(f"exported the {'best' if args.export_best else 'final'} policy, logs and metadata.json to {where}")
     return 0
+
+
+RUN_FILES = (CHECKPOINT, "log.csv", "log.json", "policy", "best")
+
+
+def check_fresh(out: Path) -> None:
+    """Raise MimicError when ``out`` already holds a run: a new one would overwrite its checkpoint and
+    logs, and leave its policy/ and best/ beside the new run's files until the new run's first evaluation."""
+    found = [name for name in RUN_FILES if (out / name).exists()]
+    if found:
+        raise MimicError(f"{out} already holds a run ({', '.join(found)}); continue it with --resume, "
+                         "or choose another --out")
+
+
+def check_export(export: Path) -> None:
+    """Raise MimicError, before any training, when ``--export`` could not be written at the end."""
+    import os
+
+    if export.exists() and not export.is_dir():
+        raise MimicError(f"--export {export}: exists and is not a folder")
+    parent = export
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise MimicError(f"--export {export}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise MimicError(f"--export {export}: {parent} is not writable")
 
 
 def reach_region(radius: tuple[float, float] | None, elevation: tuple[float, float] | None):
@@ -636,11 +729,12 @@ DEMO_OPTIONS = ("demo_episodes", "bc_weight", "q_filter", "demo_batch_size", "bc
 
 
 def main(argv: list[str] | None = None) -> int:
-    from shared.cli.train import add_reach_arguments
+    from shared.cli.train import add_reach_arguments, run
 
     parser = argparse.ArgumentParser(prog="python -m services.policy_inference.train", description=__doc__)
     add_reach_arguments(parser)
-    return run_reach(parser.parse_args(argv))
+    parser.set_defaults(task="reach")
+    return run(parser.parse_args(argv))  # the option checks of `mimic train reach`, then run_reach
 
 
 if __name__ == "__main__":

@@ -34,4 +34,8 @@ CONTRACT = Contract(
         Port("jaco2/command", rate_hz=100.0, doc="position + velocity setpoints while a trajectory runs"),
         Port("jaco2/goal_status", latest=False, doc="planned, executing, succeeded/failed (measured error) or rejected"),
     ),
+    requests={
+        "cancel": "stop a goal's motion (body {\"goal_id\": ...}): the arm brakes to rest and the goal ends 'failed', "
+                  "reason 'cancelled'; a goal still being planned is rejected when its waypoints arrive",
+    },
 )

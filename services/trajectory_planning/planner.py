@@ -346,6 +346,37 @@ class TrajectoryPlanner:
         self.plans, self.fallbacks = counts
         return time.perf_counter() - started
 
+    def stop(self, current_position: object, current_velocity: object, current_acceleration: object | None = None) -> Trajectory:
+        """The shortest jerk-limited trajectory from a moving state to rest, wherever that is (a cancelled goal).
+
+        Ruckig's velocity interface with target velocity and acceleration zero, time-synchronised across
+        the joints so the arm brakes along the line it was moving on, sampled every period; the last
+        sample is at rest. Braking from a setpoint of a planned trajectory stays within the limits the
+        plan was timed for, so the positions are not checked against the joint ranges again.
+
+        Raises:
+            SolverError: Ruckig found no braking trajectory (carries its input).
+        """
+        q0, v0 = validate_state(current_position, current_velocity, self.limits)
+        a0 = np.zeros(6) if current_acceleration is None else np.asarray(current_acceleration, dtype=float).reshape(6)
+        inp = ruckig.InputParameter(6)
+        inp.control_interface = ruckig.ControlInterface.Velocity
+        inp.max_velocity, inp.max_acceleration = self.limits.velocity.tolist(), self.limits.acceleration.tolist()
+        inp.max_jerk = self.limits.jerk.tolist()
+        inp.current_position, inp.current_velocity, inp.current_acceleration = q0.tolist(), v0.tolist(), a0.tolist()
+        inp.target_velocity, inp.target_acceleration = [0.0] * 6, [0.0] * 6
+        inp.synchronization = ruckig.Synchronization.Time
+        inp.duration_discretization = ruckig.DurationDiscretization.Discrete
+        brake = ruckig.Trajectory(6)
+        if int(self._otg.calculate(inp, brake)) not in _RUCKIG_OK:
+            raise SolverError("Ruckig found no trajectory to rest", problem=inp)
+        dt = self.settings.dt_s
+        n = int(round(brake.duration / dt)) + 1
+        samples = np.array([list(map(list, brake.at_time(min(k * dt, brake.duration)))) for k in range(n)])  # (n, 3, 6)
+        samples[-1, 1:] = 0.0
+        return Trajectory(np.arange(n, dtype=np.float64) * dt, samples[:, 0].copy(), samples[:, 1].copy(),
+                          samples[:, 2].copy(), np.zeros(0, dtype=np.int64), dt)
+
     def _merge_duplicates(self, points: np.ndarray, step: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Drop waypoints equal to the one before (a zero-length section has no direction to pass with).
 

@@ -16,6 +16,12 @@ rest, then the end-effector error is measured by forward kinematics of the measu
 setpoint sent), then "succeeded"/"failed" with the measured error and duration, "failed" when a
 newer goal preempts it, or "rejected" with the reason (waypoints beyond the joint limits, jumps,
 wrong joints, no fresh joint state, undecodable payload), counted by reason in health.
+
+The ``cancel`` request (body ``{"goal_id": ...}``; what ``mimic reach`` sends on Ctrl-C or at its
+timeout) stops that goal's motion: from the setpoint in progress the arm brakes to rest on the
+shortest jerk-limited trajectory (`TrajectoryPlanner.stop`), and the goal ends "failed" with a reason
+starting "cancelled" once the arm is at rest. A goal cancelled before its waypoints arrive (still
+being planned by policy-inference) is rejected with reason "cancelled" when they do.
 Nothing here imports torch (tests/planning/test_planning_service.py checks it).
 """
 
@@ -24,7 +30,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 
 import numpy as np
 
@@ -34,12 +40,13 @@ from services.trajectory_planning.planner import TrajectoryPlanner
 from services.trajectory_planning.validate import ValidationSettings, WaypointError
 from shared import codec
 from shared.bus import Node
-from shared.errors import SolverError
+from shared.errors import RequestError, SolverError
 from shared.messages import JointWaypoints, RobotState
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 from shared.service import service_node
 
 log = logging.getLogger("mimic.trajectory-planning")
+CANCELLED_KEPT = 256  # cancelled goal ids remembered until their waypoints (if any) arrive
 
 
 
@@ -76,6 +83,8 @@ class TrajectoryPlanning:
         self._active: Execution | None = None
         self._goals: dict[str, tuple[dict[str, bool], float]] = {}  # goal id -> (its rules, origin stamp [s])
         self._reasons: Counter[str] = Counter()
+        self._cancelled: deque[str] = deque(maxlen=CANCELLED_KEPT)  # ids cancelled before their waypoints came
+        self._stopping: set[str] = set()  # ids whose motion is braking to rest after a cancel
         node.detail["rejected_waypoints"] = {}
         node.detail["planner_fallbacks"] = 0  # plans made with Ruckig sections throughout (the spline did not fit)
         node.detail["active_goal"] = None
@@ -107,6 +116,11 @@ class TrajectoryPlanning:
 
     def _plan(self, message: JointWaypoints) -> None:
         origin = message.header.origin_stamp_s
+        if message.goal_id in self._cancelled:
+            self.node.reject(self.waypoints_key, f"goal {message.goal_id}: cancelled before its waypoints arrived")
+            self._rejected(message.goal_id, "cancelled", "cancelled: the goal was cancelled before its waypoints arrived; "
+                           "the arm was not moved", origin)
+            return
         try:
             waypoints = in_joint_order(message.names, message.matrix())
             start, how, continuing = self._start_state()
@@ -139,6 +153,36 @@ class TrajectoryPlanning:
         if previous is not None and not previous.done:
             self._finish(previous, "failed", f"preempted by goal {message.goal_id}", None, None)
 
+    def cancel(self, body: dict) -> dict:
+        """The ``cancel`` request: stop ``body["goal_id"]``'s motion (see the module docstring).
+
+        Returns what was done: ``{"goal_id", "was": "executing" | "pending", "stop_s"}`` (stop_s: how long
+        the arm takes to come to rest, None when it had not moved).
+
+        Raises:
+            RequestError: the body names no goal id.
+        """
+        goal_id = body.get("goal_id")
+        if not isinstance(goal_id, str) or not goal_id:
+            raise RequestError(f"cancel needs a body {{\"goal_id\": \"...\"}}; got {body!r}")
+        with self._lock:
+            active = self._active
+            if active is None or active.goal_id != goal_id or active.done:
+                self._cancelled.append(goal_id)  # still being planned, or over: its waypoints, if they come, are refused
+                return {"goal_id": goal_id, "was": "pending", "stop_s": None}
+            self._stopping.add(goal_id)
+            if active.last is None:  # planned, no setpoint sent yet: nothing moves
+                self._active = None
+                self.node.detail["active_goal"] = None
+                self._finish(active, "failed", "cancelled before its first setpoint; the arm was not moved", None, None)
+                return {"goal_id": goal_id, "was": "executing", "stop_s": None}
+            sp = active.last
+            stop = self.planner.stop(sp.position, sp.velocity, sp.acceleration)
+            self._active = Execution(goal_id, stop, active.goal_base, active.tolerance_m, self.kinematics, self.settle,
+                                     first_sent=True)
+            log.info("goal %s cancelled: braking to rest in %.2f s", goal_id, stop.duration_s)
+            return {"goal_id": goal_id, "was": "executing", "stop_s": stop.duration_s}
+
     # -- helpers --------------------------------------------------------------------------------
     def _start_state(self) -> tuple[MeasuredState, str, bool]:
         """Where a new plan starts (and whether from the setpoint in progress, else a fresh measured state)."""
@@ -165,6 +209,10 @@ class TrajectoryPlanning:
     def _finish(self, execution: Execution, state: str, reason: str, error: float | None, duration: float | None) -> None:
         with self._lock:
             rules, origin = self._goals.pop(execution.goal_id, ({}, None))
+            if execution.goal_id in self._stopping:
+                self._stopping.discard(execution.goal_id)
+                if not reason.startswith("cancelled"):
+                    state, reason = "failed", f"cancelled: the arm braked to rest in {duration or 0.0:.2f} s; {reason}"
         self.status.send(origin_stamp_s=origin, goal_id=execution.goal_id, state=state, reason=reason, error_m=error,
                          duration_s=duration, rules=rules)
 
@@ -226,6 +274,7 @@ def main(settings: Settings) -> None:
         service = TrajectoryPlanning(node, settings)
         node.subscribe("jaco2/state", service.on_state)
         node.subscribe("jaco2/waypoints", service.on_waypoints, on_reject=service.on_garbage)
+        node.request("cancel", service.cancel)
         node.ready()
         service.run()
     service.close()  # after the node has stopped its input threads

@@ -24,7 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     for name, module in COMMANDS.items():
         p = sub.add_parser(name, help=module.__doc__.splitlines()[0], description=module.__doc__)
-        bus_options(p)
+        if getattr(module, "USES_BUS", True):  # mimic train works offline: no --router/--root to offer
+            bus_options(p)
         module.add_arguments(p)
         p.set_defaults(run=module.run)
     return parser

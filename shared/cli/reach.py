@@ -1,8 +1,10 @@
 """Reach a point with the Jaco2: send a goal, follow it through the stack, print what happened.
 
 Exit status: 0 reached (end-effector error measured in physics ≤ tolerance), 1 executed but not
-reached, 2 rejected (by policy-inference or trajectory-planning, with the reason), 3 no answer
-(a service is not running, or the timeout passed).
+reached (also a goal preempted by another, and, as for every mimic command, no router at
+--router), 2 rejected (by policy-inference or trajectory-planning, with the reason), 3 no answer
+(a service is not running, or the timeout passed: the goal is then cancelled), 130 interrupted
+(Ctrl-C: the goal is cancelled, the arm brakes to rest).
 """
 
 from __future__ import annotations
@@ -17,24 +19,28 @@ import numpy as np
 import zenoh
 
 from shared import codec
-from shared.cli.busclient import open_client
-from shared.errors import DecodeError, reason
+from shared.cli.busclient import open_client, request
+from shared.errors import DecodeError, MimicError, reason
 from shared.keys import Keys
 from shared.messages import GoalStatus, JointWaypoints, ReachGoal, RobotState
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 
-REACHED, NOT_REACHED, REJECTED, NO_ANSWER = 0, 1, 2, 3
+REACHED, NOT_REACHED, REJECTED, NO_ANSWER, INTERRUPTED = 0, 1, 2, 3, 130
 NEEDED = ("policy-inference", "trajectory-planning")
 HUMAN_RULES = ("angles_ok", "omega_ok", "order_ok", "beta_ok")
 SUBSCRIBE_SETTLE_S = 0.3  # let the router learn our subscriptions before the goal goes out
+PLAN_WAIT_S = 1.0  # how long trajectory-planning's news waits for the plan line it follows (two topics, any order)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("x", type=float, help="target x in the Jaco2 base frame [m]")
     p.add_argument("y", type=float, help="target y [m]")
     p.add_argument("z", type=float, help="target z [m] (the table top is z = 0)")
-    p.add_argument("--timeout", type=float, default=60.0, help="give up after this many seconds (default 60)")
-    p.add_argument("--tolerance", type=float, default=0.01, help="success radius [m] (default 0.01)")
+    p.add_argument("--timeout", type=float, default=60.0,
+                   help="give up after this many seconds and cancel the goal (default 60)")
+    p.add_argument("--tolerance", type=float, default=0.01,
+                   help="success radius [m] of the verdict (default 0.01); the plan itself always aims within "
+                        "the policy's 1 cm")
     p.add_argument("--goal-id", default=None, help="id of the goal (default: a fresh random one)")
 
 
@@ -107,6 +113,14 @@ def _alive(session: zenoh.Session, keys: Keys, service: str) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except KeyboardInterrupt:  # before the goal went out (the goal's own handler cancels it)
+        print("mimic reach: interrupted; no goal was sent")
+        return INTERRUPTED
+
+
+def _run(args: argparse.Namespace) -> int:
     keys = Keys(args.root)
     goal_id = args.goal_id or uuid.uuid4().hex[:8]
     target = np.array([args.x, args.y, args.z])
@@ -127,46 +141,98 @@ def run(args: argparse.Namespace) -> int:
         try:
             time.sleep(SUBSCRIBE_SETTLE_S)
             publisher = session.declare_publisher(keys.topic("jaco2/goal"), encoding=zenoh.Encoding(codec.encoding_of(ReachGoal)))
-            publisher.put(codec.encode(goal))
-            print(f"goal {goal_id}: reach ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in the Jaco2 base frame, "
-                  f"tolerance {100 * args.tolerance:.2f} cm")
-            code = _follow(follower, target, args)
-            publisher.undeclare()
-            return code
+            try:
+                publisher.put(codec.encode(goal))
+                print(f"goal {goal_id}: reach ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in the Jaco2 base frame, "
+                      f"tolerance {100 * args.tolerance:.2f} cm")
+                code = _follow(follower, target, args)
+                if code is None:
+                    print(f"mimic reach: no final status within {args.timeout:g} s; {cancel(session, keys, goal_id)}")
+                    return NO_ANSWER
+                return code
+            except KeyboardInterrupt:
+                print(f"mimic reach: interrupted; {cancel(session, keys, goal_id)}")
+                return INTERRUPTED
+            finally:
+                publisher.undeclare()
         finally:
             follower.close()
 
 
-def _follow(follower: _Follower, target: np.ndarray, args: argparse.Namespace) -> int:
+def cancel(session: zenoh.Session, keys: Keys, goal_id: str) -> str:
+    """Ask trajectory-planning to cancel the goal (its ``cancel`` request); what happened, as a phrase."""
+    try:
+        result = request(session, keys, "trajectory-planning", "cancel", {"goal_id": goal_id}, timeout_s=3.0)
+    except (MimicError, KeyboardInterrupt) as exc:
+        why = "interrupted again" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        return f"could not cancel goal {goal_id} ({why}); the arm may still execute it"
+    if result.get("was") == "executing":
+        stop = result.get("stop_s")
+        how = "the arm had not moved" if stop is None else f"the arm brakes to rest in {stop:.2f} s"
+        return f"goal {goal_id} cancelled, {how}"
+    return f"goal {goal_id} cancelled before trajectory-planning started it; the arm will not move for it"
+
+
+def _follow(follower: _Follower, target: np.ndarray, args: argparse.Namespace) -> int | None:
+    """Print the goal's news until its final status; its exit code, None when the timeout passed.
+
+    trajectory-planning's statuses come on another topic than the plan they follow, so one that
+    arrives first waits (up to PLAN_WAIT_S) for the plan line to be printed before it.
+    """
     deadline = time.monotonic() + args.timeout
+    in_order, held, held_since = False, [], 0.0  # in_order: the plan line is out (or was waited for)
     while True:
-        left = deadline - time.monotonic()
+        now = time.monotonic()
+        if held and (in_order or now - held_since > PLAN_WAIT_S):
+            in_order = True
+            for event in held:
+                code = _show(follower, target, event, args)
+                if code is not None:
+                    return code
+            held = []
+        left = deadline - now
         if left <= 0:
-            print(f"mimic reach: no final status within {args.timeout:.0f} s")
-            return NO_ANSWER
+            return None
         try:
-            event = follower.events.get(timeout=min(left, 0.5))
+            event = follower.events.get(timeout=min(left, 0.1 if held else 0.5))
         except queue.Empty:
             continue
         if isinstance(event, JointWaypoints):
-            steps = len(event.matrix()) - 1
-            own = steps if event.policy_steps is None else event.policy_steps
-            split = f"{steps} policy steps" if own == steps else f"{steps} steps ({own} policy, {steps - own} rule refinement)"
-            print(f"planned by {event.header.source}: {split}, predicted error "
-                  f"{100 * event.predicted_error_m:.2f} cm; {_rules_line(event.rules)}")
-        elif event.state == "planned":
-            print(f"timed by {event.header.source}: {event.reason}")
-        elif event.state == "rejected":
-            print(f"rejected by {event.header.source}: {event.reason}")
-            return REJECTED
-        elif event.state == "executing":
-            print(f"executing: {event.reason}")
-        elif event.state in ("succeeded", "failed"):
-            return _report(follower, target, event, args)
+            in_order = True
+        elif not in_order and not event.header.source.startswith("policy-inference"):
+            held_since = held_since if held else time.monotonic()
+            held.append(event)
+            continue
+        code = _show(follower, target, event, args)
+        if code is not None:
+            return code
+
+
+def _show(follower: _Follower, target: np.ndarray, event: JointWaypoints | GoalStatus, args: argparse.Namespace) -> int | None:
+    """Print one event of the goal; its exit code when it is the final one."""
+    if isinstance(event, JointWaypoints):
+        steps = len(event.matrix()) - 1
+        own = steps if event.policy_steps is None else event.policy_steps
+        split = f"{steps} policy steps" if own == steps else f"{steps} steps ({own} policy, {steps - own} rule refinement)"
+        print(f"planned by {event.header.source}: {split}, predicted error "
+              f"{100 * event.predicted_error_m:.2f} cm; {_rules_line(event.rules)}")
+    elif event.state == "planned":
+        print(f"timed by {event.header.source}: {event.reason}")
+    elif event.state == "rejected":
+        print(f"rejected by {event.header.source}: {event.reason}")
+        return REJECTED
+    elif event.state == "executing":
+        print(f"executing: {event.reason}")
+    elif event.state in ("succeeded", "failed"):
+        return _report(follower, target, event, args)
+    return None
 
 
 def _report(follower: _Follower, target: np.ndarray, status: GoalStatus, args: argparse.Namespace) -> int:
     print(f"{status.state} ({status.header.source}): {status.reason}")
+    if status.reason.startswith("preempted"):  # the arm moves on for the other goal: no error of this one is final
+        print("not reached: another goal took over the motion")
+        return NOT_REACHED
     state = follower.state_after(time.monotonic(), timeout_s=1.0)
     duration = f"{status.duration_s:.2f} s" if status.duration_s is not None else "unknown"
     if state is None:

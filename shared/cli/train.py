@@ -4,6 +4,9 @@ Runs on the training host (needs torch); the import happens only when the comman
 rest of ``mimic`` works on a host without torch. Writes OUT/log.csv, OUT/log.json (one row per
 evaluation), OUT/checkpoint.pt (resume with --resume), OUT/policy/ (final actor) and OUT/best/
 (best evaluation so far); --export DIR copies the final actor, the logs and a metadata.json there.
+An OUT that already holds a run is refused unless --resume is given (choose another --out to start
+afresh). Ctrl-C stops at the end of the episode in progress, saves OUT/checkpoint.pt and OUT/policy/
+there and exits 130 (--resume continues exactly); invalid options exit 2 in one line.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 TASKS = ("reach",)
+USES_BUS = False  # training reads and writes files only (shared.cli adds no --router/--root)
 
 
 def add_reach_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,7 +22,8 @@ def add_reach_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=40_000, help="environment steps (default 40000; whole episodes, so the last may end a few steps past it)")
     p.add_argument("--seed", type=int, default=0, help="seeds networks, exploration, goals (default 0)")
     p.add_argument("--out", default="runs/reach", help="run folder: logs, checkpoint, policy/, best/ (default runs/reach)")
-    p.add_argument("--resume", action="store_true", help="continue the run in OUT from OUT/checkpoint.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in OUT from OUT/checkpoint.pt (without it, an OUT holding a run is refused)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="copy the final policy, logs and metadata.json to DIR (e.g. models/policies/jaco2_reach)")
     p.add_argument("--export-best", action="store_true",
@@ -81,10 +86,42 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_reach_arguments(p)
 
 
+# option: (lowest valid value, what it counts); None values are the defaults, always valid
+LOWER_BOUNDS = {"steps": (1, "environment steps"), "eval_every": (1, "env steps between evaluations"),
+                "eval_episodes": (1, "episodes per evaluation"), "checkpoint_every": (1, "env steps between checkpoints"),
+                "demo_episodes": (0, "demonstrations (0: none)"), "demo_batch_size": (1, "demo samples per minibatch"),
+                "bc_weight": (0, "a loss weight"), "bc_pretrain_updates": (0, "updates"),
+                "bc_near_weight": (0, "a loss weight")}
+BC_OPTIONS = ("bc_weight", "q_filter", "demo_batch_size", "bc_pretrain_updates", "bc_near_weight", "bc_near_m")
+
+
+def check_options(args: argparse.Namespace) -> tuple[str | None, list[str]]:
+    """The first invalid option as one line (None: all valid), and one line per option that would be ignored.
+
+    Checked before torch is imported or any file is touched, so a typo costs nothing.
+    """
+    for name, (low, what) in LOWER_BOUNDS.items():
+        value = getattr(args, name, None)
+        if value is not None and not value >= low:  # `not ≥`: NaN is refused too
+            return f"--{name.replace('_', '-')} must be ≥ {low} ({what}); got {value}", []
+    if getattr(args, "bc_near_m", None) is not None and not args.bc_near_m > 0:
+        return f"--bc-near-m must be > 0 [m]; got {args.bc_near_m}", []
+    warnings = []
+    given = [f"--{k.replace('_', '-')}" for k in BC_OPTIONS if getattr(args, k, None) is not None]
+    if getattr(args, "demo_episodes", None) == 0 and given:
+        warnings.append(f"{', '.join(given)} ignored: --demo-episodes 0 trains without demonstrations")
+    if args.export_best and not args.export:
+        warnings.append("--export-best ignored: it picks what --export DIR copies, and no --export was given")
+    return None, warnings
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.steps < 1:
-        print(f"mimic train {args.task}: --steps must be ≥ 1; got {args.steps}")
+    error, warnings = check_options(args)
+    if error is not None:
+        print(f"mimic train {args.task}: {error}")
         return 2
+    for line in warnings:
+        print(f"mimic train {args.task}: warning: {line}")
     from services.policy_inference.train import run_reach  # torch: only on the training host
 
     return run_reach(args)
