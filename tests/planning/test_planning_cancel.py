@@ -16,14 +16,12 @@ import uuid
 
 import numpy as np
 import pytest
-import zenoh
 from conftest import ROOT, Collector, ServiceProcess, query_json
-from ideal_arm import IdealArm
 from planning_cases import SPEC_LIMITS
+from planning_fixtures import arm, bus, planning  # noqa: F401 - fixtures
 
 from services.trajectory_planning.planner import TrajectoryPlanner
 from shared import codec
-from shared.bus import zenoh_config
 from shared.messages import GoalStatus, JointCommand, JointWaypoints
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 
@@ -49,30 +47,6 @@ def test_a_stop_brakes_a_moving_state_to_rest_within_the_limits():
     assert np.all(np.abs(jerk) <= SPEC_LIMITS.jerk * 1.01 + 1e-6)
     # it brakes along the motion: each joint ends on the side it was moving to
     assert np.all(np.sign(stop.positions[-1] - START)[v0 != 0] == np.sign(v0[v0 != 0]))
-
-
-@pytest.fixture(scope="module")
-def bus(router):
-    s = zenoh.open(zenoh_config(router))
-    yield s
-    s.close()
-
-
-@pytest.fixture(scope="module")
-def arm(bus):
-    a = IdealArm(bus, ROOT_KEY, START)
-    yield a
-    a.close()
-
-
-@pytest.fixture(scope="module")
-def planning(router, bus, arm):
-    svc = ServiceProcess(router, "services.trajectory_planning", "trajectory-planning", root=ROOT_KEY)
-    try:
-        svc.wait_alive(bus, 60.0)
-        yield svc
-    finally:
-        svc.stop()
 
 
 def _statuses(collector: Collector, goal_id: str) -> list[GoalStatus]:

@@ -14,13 +14,11 @@ import uuid
 import msgpack
 import numpy as np
 import pytest
-import zenoh
 from conftest import ROOT, Collector, ServiceProcess
-from ideal_arm import IdealArm
 from planning_cases import SPEC_LIMITS
+from planning_fixtures import arm, bus, planning  # noqa: F401 - fixtures
 
 from shared import codec
-from shared.bus import zenoh_config
 from shared.messages import GoalStatus, JointCommand, JointTrajectory, JointWaypoints
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 
@@ -28,30 +26,6 @@ ROOT_KEY = "tp"
 START = np.array([1.2, 3.0, 1.2, 0.3, 0.2, 0.1])  # rad: well inside joints 2/3's limits
 DT = 0.01
 KIN = Jaco2Kinematics()
-
-
-@pytest.fixture(scope="module")
-def bus(router):
-    s = zenoh.open(zenoh_config(router))
-    yield s
-    s.close()
-
-
-@pytest.fixture(scope="module")
-def arm(bus):
-    a = IdealArm(bus, ROOT_KEY, START)
-    yield a
-    a.close()
-
-
-@pytest.fixture(scope="module")
-def service(router, bus, arm):
-    svc = ServiceProcess(router, "services.trajectory_planning", "trajectory-planning", root=ROOT_KEY)
-    try:
-        svc.wait_alive(bus, 60.0)
-        yield svc
-    finally:
-        svc.stop()
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +105,7 @@ def test_the_service_module_imports_no_torch():
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
 
 
-def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_reach_measured(service, arm, pub, watch, bus):
+def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_reach_measured(planning, arm, pub, watch, bus):
     """planned → executing → succeeded; the trajectory starts at the arm, passes every waypoint within the
     speed limits (timed by the spline, no fallback in health); setpoints come every 10 ms, each a trajectory
     sample, with velocity = d position / dt."""
@@ -154,7 +128,7 @@ def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_r
     # loaded machine); 0.1 mm is still 100x inside the goal's 1 cm tolerance
     assert done.error_m < 1e-4 and done.rules == {"all_hold": True}
     assert times[-1] <= done.duration_s <= times[-1] + 0.5
-    assert service.health(bus)["detail"]["planner_fallbacks"] == 0
+    assert planning.health(bus)["detail"]["planner_fallbacks"] == 0
 
     commands = watch.commands()
     assert len(commands) >= 0.9 * len(times)
@@ -177,7 +151,7 @@ def test_waypoints_are_timed_from_the_measured_state_streamed_at_100hz_and_the_r
     np.testing.assert_allclose(fd, (vel[consecutive] + vel[consecutive + 1]) / 2, atol=1e-3)
 
 
-def test_a_reach_that_ends_away_from_the_goal_fails_with_the_measured_error(service, arm, pub, watch):
+def test_a_reach_that_ends_away_from_the_goal_fails_with_the_measured_error(planning, arm, pub, watch):
     """Goal 5 cm from where the waypoints end: 'failed', error 5 cm (forward kinematics of the measured joints)."""
     waypoints = walk(arm.positions.copy(), 4, seed=2)
     end = KIN.points(waypoints[-1]).end_effector
@@ -197,15 +171,15 @@ def test_a_reach_that_ends_away_from_the_goal_fails_with_the_measured_error(serv
     ],
     ids=["joint2-low", "joint3-high", "jump"],
 )
-def test_waypoints_beyond_the_limits_are_refused_counted_and_never_streamed(service, arm, pub, watch, bus, edit, reason):
+def test_waypoints_beyond_the_limits_are_refused_counted_and_never_streamed(planning, arm, pub, watch, bus, edit, reason):
     """A limit violation: 'rejected' naming waypoint and joint, a health count by reason, no trajectory, no setpoint."""
-    before = service.health(bus)
+    before = planning.health(bus)
     waypoints = walk(arm.positions.copy(), 8, seed=3)
     edit(waypoints)
     goal_id, _ = send(pub, waypoints)
     [status] = watch.until(goal_id, ("rejected",), timeout_s=10.0)
     assert status.reason.startswith(reason), status.reason
-    health = service.health(bus)
+    health = planning.health(bus)
     key = f"{ROOT_KEY}/jaco2/waypoints"
     code = reason.split(":")[0]
     assert health["rejected"][key] == before["rejected"].get(key, 0) + 1
@@ -214,7 +188,7 @@ def test_waypoints_beyond_the_limits_are_refused_counted_and_never_streamed(serv
     assert watch.trajectories(goal_id) == [] and watch.commands() == []
 
 
-def test_waypoints_that_do_not_name_the_six_arm_joints_are_refused(service, arm, pub, watch):
+def test_waypoints_that_do_not_name_the_six_arm_joints_are_refused(planning, arm, pub, watch):
     """Five joints only: rejected as 'shape', listing the joints expected."""
     waypoints = walk(arm.positions.copy(), 3, seed=4)[:, :5]
     goal_id, _ = send(pub, waypoints, goal_base=(0.3, 0.3, 0.3), names=JACO2_JOINTS[:5])
@@ -228,10 +202,10 @@ def _raw(goal_id: str, waypoints: list) -> bytes:
                           "goal_base": [0.3, 0.3, 0.3], "predicted_error_m": 0.0})
 
 
-def test_garbage_wrong_schema_and_nan_waypoints_are_rejected_and_the_service_keeps_planning(service, arm, pub, watch, bus):
+def test_garbage_wrong_schema_and_nan_waypoints_are_rejected_and_the_service_keeps_planning(planning, arm, pub, watch, bus):
     """Undecodable payloads are counted; readable goal ids get 'rejected' (malformed); a good plan follows."""
     key = f"{ROOT_KEY}/jaco2/waypoints"
-    before = service.health(bus)["rejected"].get(key, 0)
+    before = planning.health(bus)["rejected"].get(key, 0)
     pub.put(b"\xc1\xc1 garbage")
     pub.put(codec.encode(GoalStatus.build(goal_id="schema-wp", state="planned")))
     pub.put(_raw("nan-wp", [float("nan")] * 6))
@@ -239,12 +213,12 @@ def test_garbage_wrong_schema_and_nan_waypoints_are_rejected_and_the_service_kee
     for goal_id in ("schema-wp", "nan-wp", "ragged-wp"):
         [status] = watch.until(goal_id, ("rejected",), timeout_s=10.0)
         assert status.reason.startswith("malformed: ") and ("finite" in status.reason) == (goal_id == "nan-wp"), status.reason
-    assert service.health(bus)["rejected"][key] == before + 4
+    assert planning.health(bus)["rejected"][key] == before + 4
     goal_id, _ = send(pub, walk(arm.positions.copy(), 2, seed=5))
     assert watch.until(goal_id, ("succeeded", "failed"))[-1].state == "succeeded"
 
 
-def test_a_new_goal_preempts_the_motion_and_continues_from_its_setpoint(service, arm, pub, watch):
+def test_a_new_goal_preempts_the_motion_and_continues_from_its_setpoint(planning, arm, pub, watch):
     """Goal B during goal A: A 'failed' (preempted), B's trajectory starts at A's setpoint in progress, moving
     and accelerating, with A's acceleration there (the finite-difference jerk across the switch stays
     within the limit), and the setpoint stream goes on from it without a repeated or skipped sample."""
