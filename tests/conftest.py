@@ -41,6 +41,14 @@ def router() -> Iterator[str]:
         proc.wait(10)
 
 
+@pytest.fixture(scope="module")
+def bus(router: str) -> Iterator[zenoh.Session]:
+    """A session shared by one test module (its module-scoped services' fixtures use it)."""
+    s = zenoh.open(zenoh_config(router))
+    yield s
+    s.close()
+
+
 @pytest.fixture
 def session(router: str) -> Iterator[zenoh.Session]:
     s = zenoh.open(zenoh_config(router))

@@ -1,22 +1,12 @@
-"""The trajectory-planning service tests' fixtures, one set per test module that imports them: a
-bus session, an `IdealArm` at the module's START pose and the service, under the module's
-ROOT_KEY (so two modules' services never hear each other)."""
+"""The trajectory-planning service tests' fixtures, one set per test module that imports them: an
+`IdealArm` at the module's START pose and the service, under the module's ROOT_KEY (so two
+modules' services never hear each other), on the module's ``bus`` session (tests/conftest.py)."""
 
 from __future__ import annotations
 
 import pytest
-import zenoh
 from conftest import ServiceProcess
 from ideal_arm import IdealArm
-
-from shared.bus import zenoh_config
-
-
-@pytest.fixture(scope="module")
-def bus(router):
-    s = zenoh.open(zenoh_config(router))
-    yield s
-    s.close()
 
 
 @pytest.fixture(scope="module")

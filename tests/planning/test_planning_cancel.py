@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, Collector, ServiceProcess, query_json
 from planning_cases import SPEC_LIMITS
-from planning_fixtures import arm, bus, planning  # noqa: F401 - fixtures
+from planning_fixtures import arm, planning  # noqa: F401 - fixtures
 
 from services.trajectory_planning.planner import TrajectoryPlanner
 from shared import codec

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, Collector, ServiceProcess
 from planning_cases import SPEC_LIMITS
-from planning_fixtures import arm, bus, planning  # noqa: F401 - fixtures
+from planning_fixtures import arm, planning  # noqa: F401 - fixtures
 
 from shared import codec
 from shared.messages import GoalStatus, JointCommand, JointTrajectory, JointWaypoints

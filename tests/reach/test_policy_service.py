@@ -10,14 +10,12 @@ import msgpack
 import numpy as np
 import pytest
 import torch
-import zenoh
 
 from services.policy_inference.ddpg import DDPGAgent, DDPGConfig
 from services.policy_inference.env import SEED_START_POSE
 from services.policy_inference.policy import save_policy
 from services.policy_inference.rules import OCTANT_JOINT1_ROTATION, octant
 from shared import codec
-from shared.bus import zenoh_config
 from shared.messages import GoalStatus, JointWaypoints, ReachGoal
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 from conftest import Collector, ServiceProcess
@@ -31,13 +29,6 @@ def policy_dir(tmp_path_factory):
     """An untrained actor saved like a trained one: the contract does not depend on its skill."""
     agent = DDPGAgent(11, 3, 6, DDPGConfig(hidden=(64, 64)), seed=3)
     return save_policy(agent, tmp_path_factory.mktemp("policy"), -np.ones(6), np.ones(6), {"command": "test actor"})
-
-
-@pytest.fixture(scope="module")
-def bus(router):
-    s = zenoh.open(zenoh_config(router))
-    yield s
-    s.close()
 
 
 @pytest.fixture(scope="module")

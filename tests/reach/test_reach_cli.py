@@ -12,12 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import zenoh
 from conftest import ROOT, ServiceProcess
 
 from services.policy_inference.contract import DEFAULT_POLICY
 from shared import codec
-from shared.bus import zenoh_config
 from shared.messages import RobotState
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 
@@ -28,13 +26,6 @@ SERVICES = (
     ("services.policy_inference", "policy-inference", ()),
     ("services.trajectory_planning", "trajectory-planning", ()),
 )
-
-
-@pytest.fixture(scope="module")
-def bus(router):
-    s = zenoh.open(zenoh_config(router))
-    yield s
-    s.close()
 
 
 @pytest.fixture(scope="module", params=["policy", "dls"], ids=["learned-policy", "dls-baseline"])

@@ -17,7 +17,6 @@ from conftest import Collector, ServiceProcess, query_json
 from services.simulation.robot import JACO2_LINK_BODIES, NAO_LINK_BODIES, robot_spec
 from services.simulation.support import signed_distance_inside
 from shared import codec
-from shared.bus import zenoh_config
 from shared.messages import JointCommand, RobotState
 from shared.recording import read_messages
 from shared.robots.jaco2 import JACO2_JOINTS
@@ -31,13 +30,6 @@ needs_osmesa = pytest.mark.skipif(
     ctypes.util.find_library("OSMesa") is None,
     reason="libOSMesa not found: `apt-get install -y libosmesa6` (scripts/test does); the render request needs it",
 )
-
-
-@pytest.fixture(scope="module")
-def bus(router: str) -> Iterator[zenoh.Session]:
-    s = zenoh.open(zenoh_config(router))
-    yield s
-    s.close()
 
 
 def _start(router: str, bus: zenoh.Session, robot: str, *args: str, root: str = "mimic") -> ServiceProcess:
