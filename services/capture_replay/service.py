@@ -33,12 +33,16 @@ class CaptureReplay:
         self._lock = threading.Lock()
         self._current: str | None = None  # the replay_id of the replay started last
         self._owner_gone: set[str] = set()  # replays stopped because their owner's token went
+        self._taken_over: dict[str, str] = {}  # replay stopped for a new one -> the new one's id
         self.finished = threading.Event()
 
     def start(self, options: ReplayOptions) -> dict:
         """Read the recording (errors go back to the caller) and start playing it; a replay with an
         owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
+        with self._lock:
+            if self._thread is not None and self._current is not None:  # the one playing is told who took over
+                self._taken_over[self._current] = options.replay_id
         self.stop()
         with self._lock:
             self._stop = stop = threading.Event()
@@ -131,13 +135,15 @@ class CaptureReplay:
             self._status(options, "failed", sent, total, str(exc))
         else:
             state = "stopped" if result.stopped else "finished"
-            gone = "; its client is gone" if options.replay_id in self._owner_gone else ""
-            self._status(options, state, result.sent, total, f"{result.skipped} late frames skipped{gone}")
+            why = ("; its client is gone" if options.replay_id in self._owner_gone else
+                   f"; replay {self._taken_over[options.replay_id]} took over" if options.replay_id in self._taken_over else "")
+            self._status(options, state, result.sent, total, f"{result.skipped} late frames skipped{why}")
             log.info("replay %s %s: %d frames sent, %d skipped", options.replay_id, state, result.sent, result.skipped)
         finally:
             if watch is not None:
                 watch.undeclare()
             self._owner_gone.discard(options.replay_id)
+            self._taken_over.pop(options.replay_id, None)
             self.finished.set()
 
     def _status(self, options: ReplayOptions, state: str, sent: int, total: int, detail: str = "") -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,17 @@ def save_policy(agent: DDPGAgent, out_dir: Path, action_low: np.ndarray, action_
     }
     (out_dir / STATS_FILE).write_text(json.dumps(stats, indent=1))
     return out_dir
+
+
+def _torch_reason(exc: BaseException) -> str:
+    """torch.load's refusal in a few words: its first line, without terminal colours, and not its
+    advice to load with weights_only=False (wrong for a damaged or untrusted file)."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip()
+    if "Weights only load failed" in text:
+        detail = next((ln.strip() for ln in text.splitlines() if ln.strip().startswith(("Unsupported", "WeightsUnpickler"))), "")
+        detail = detail.removeprefix("WeightsUnpickler error: ").split(". Please")[0]  # the fact, not the advice
+        return "torch's tensors-only loader refused it" + (f": {detail}" if detail else "")
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _actor_weights(state: object, actor_path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -146,13 +158,14 @@ class Policy:
         missing = [k for k in REQUIRED_STATS if k not in stats]
         if missing:
             raise ModelError(f"{stats_path}: missing field(s) {', '.join(missing)}")
+        if not actor_path.is_file():
+            raise ModelError(f"{actor_path}: missing (a saved policy holds {ACTOR_FILE} beside {STATS_FILE})")
         try:
             # weights_only refuses anything but tensors (a checkpoint.pt, which pickles numpy state, too);
             # a truncated or random file fails inside torch's zip or pickle reader with one of these
             state = torch.load(actor_path, map_location="cpu", weights_only=True)
         except (OSError, EOFError, RuntimeError, ValueError, pickle.UnpicklingError) as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ModelError(f"{actor_path}: not an actor state_dict saved by mimic train ({first})") from exc
+            raise ModelError(f"{actor_path}: not an actor state_dict saved by mimic train ({_torch_reason(exc)})") from exc
         weights = _actor_weights(state, actor_path)
         _check_sizes(stats, weights, stats_path, actor_path)
         try:

@@ -141,26 +141,34 @@ class TrainingInterrupted(MimicError):
 
 
 class _StopRequest:
-    """The first SIGINT asks the loop to stop at the end of the episode (so the checkpoint is one an
-    uninterrupted run passes through, and --resume continues exactly); a second one interrupts at once.
-    Only in the main thread, where Python delivers signals; elsewhere Ctrl-C is left as it is."""
+    """The first SIGINT, SIGTERM or SIGHUP (Ctrl-C, a kill or a supervisor, a closed terminal) asks
+    the loop to stop at the end of the episode (so the checkpoint is one an uninterrupted run passes
+    through, and --resume continues exactly); a second one interrupts at once. Only in the main
+    thread, where Python delivers signals; elsewhere they are left as they are."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self) -> None:
         self.asked = False
-        self._previous = None
+        self._previous: dict[int, object] = {}
 
     def __enter__(self) -> _StopRequest:
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._ask)
+            self._previous = {sig: signal.signal(sig, self._ask) for sig in self.SIGNALS}
         return self
 
     def _ask(self, signum, frame) -> None:
         self.asked = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        for sig in self.SIGNALS:
+            signal.signal(sig, _raise_interrupt)
 
     def __exit__(self, *exc: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def rollout(env: gym.Env, act: Callable[[dict], np.ndarray], seed: int, horizon: int) -> dict:
@@ -344,10 +352,12 @@ def train(make_env: Callable[[], gym.Env], config: TrainConfig, out_dir: Path | 
             return rng.uniform(-1.0, 1.0, dims[2]).astype(np.float32)
         return agent.act(ob["observation"], ob["achieved_goal"], ob["desired_goal"], rng)
 
-    def save_checkpoint() -> None:
+    def save_checkpoint() -> None:  # whole or not at all: written beside, then renamed over the last one
+        part = ckpt.with_name(ckpt.name + ".part")
         torch.save({"agent": agent.state_dict(), "buffer": buffer.state(), "rng": rng.bit_generator.state,
                     "torch_rng": torch.get_rng_state(), "loop": s, "config": asdict(config),
-                    "demos": demos.state() if demos is not None else None}, ckpt)
+                    "demos": demos.state() if demos is not None else None}, part)
+        part.replace(ckpt)
 
     with _StopRequest() as stop:
         while s["steps"] < config.steps:
@@ -639,6 +649,8 @@ def run_reach(args: argparse.Namespace) -> int:
     out = Path(args.out)
     try:
         region, region_cli = reach_region(getattr(args, "region_radius", None), getattr(args, "region_elevation", None))
+        if out.exists() and not out.is_dir():
+            raise MimicError(f"--out {out}: exists and is not a folder")
         if not args.resume:
             check_fresh(out)
         if args.export:

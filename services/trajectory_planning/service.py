@@ -21,7 +21,9 @@ The ``cancel`` request (body ``{"goal_id": ...}``; what ``mimic reach`` sends on
 timeout) stops that goal's motion: from the setpoint in progress the arm brakes to rest on the
 shortest jerk-limited trajectory (`TrajectoryPlanner.stop`), and the goal ends "failed" with a reason
 starting "cancelled" once the arm is at rest. A goal cancelled before its waypoints arrive (still
-being planned by policy-inference) is rejected with reason "cancelled" when they do.
+being planned by policy-inference) is rejected with reason "cancelled" when they do (within
+CANCEL_HOLD_S; once: a later goal of the same id is a new goal). A cancel of a goal that has ended
+changes nothing (``"was": "ended"``).
 Nothing here imports torch (tests/planning/test_planning_service.py checks it).
 """
 
@@ -46,7 +48,8 @@ from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 from shared.service import service_node
 
 log = logging.getLogger("mimic.trajectory-planning")
-CANCELLED_KEPT = 256  # cancelled goal ids remembered until their waypoints (if any) arrive
+CANCEL_HOLD_S = 30.0  # a goal cancelled before its waypoints: they are refused if they come within this long
+FINISHED_KEPT = 256  # ids of goals that ended, so a late cancel of one is told so (and blocks nothing)
 
 
 
@@ -83,7 +86,8 @@ class TrajectoryPlanning:
         self._active: Execution | None = None
         self._goals: dict[str, tuple[dict[str, bool], float]] = {}  # goal id -> (its rules, origin stamp [s])
         self._reasons: Counter[str] = Counter()
-        self._cancelled: deque[str] = deque(maxlen=CANCELLED_KEPT)  # ids cancelled before their waypoints came
+        self._cancelled: dict[str, float] = {}  # goal id -> when it was cancelled before its waypoints came
+        self._ended: deque[str] = deque(maxlen=FINISHED_KEPT)  # ids of goals that ended (any final state)
         self._stopping: set[str] = set()  # ids whose motion is braking to rest after a cancel
         node.detail["rejected_waypoints"] = {}
         node.detail["planner_fallbacks"] = 0  # plans made with Ruckig sections throughout (the spline did not fit)
@@ -116,7 +120,11 @@ class TrajectoryPlanning:
 
     def _plan(self, message: JointWaypoints) -> None:
         origin = message.header.origin_stamp_s
-        if message.goal_id in self._cancelled:
+        with self._lock:
+            now = time.monotonic()
+            self._cancelled = {g: t for g, t in self._cancelled.items() if now - t <= CANCEL_HOLD_S}
+            cancelled = self._cancelled.pop(message.goal_id, None) is not None  # refuses these waypoints once
+        if cancelled:
             self.node.reject(self.waypoints_key, f"goal {message.goal_id}: cancelled before its waypoints arrived")
             self._rejected(message.goal_id, "cancelled", "cancelled: the goal was cancelled before its waypoints arrived; "
                            "the arm was not moved", origin)
@@ -156,7 +164,7 @@ class TrajectoryPlanning:
     def cancel(self, body: dict) -> dict:
         """The ``cancel`` request: stop ``body["goal_id"]``'s motion (see the module docstring).
 
-        Returns what was done: ``{"goal_id", "was": "executing" | "pending", "stop_s"}`` (stop_s: how long
+        Returns what was done: ``{"goal_id", "was": "executing" | "pending" | "ended", "stop_s"}`` (stop_s: how long
         the arm takes to come to rest, None when it had not moved).
 
         Raises:
@@ -168,7 +176,10 @@ class TrajectoryPlanning:
         with self._lock:
             active = self._active
             if active is None or active.goal_id != goal_id or active.done:
-                self._cancelled.append(goal_id)  # still being planned, or over: its waypoints, if they come, are refused
+                if goal_id in self._ended:  # over already: nothing to stop, and a new goal of that id is a new goal
+                    return {"goal_id": goal_id, "was": "ended", "stop_s": None}
+                # not here yet (policy-inference is planning it): its waypoints are refused if they come soon
+                self._cancelled[goal_id] = time.monotonic()
                 return {"goal_id": goal_id, "was": "pending", "stop_s": None}
             self._stopping.add(goal_id)
             if active.last is None:  # planned, no setpoint sent yet: nothing moves
@@ -208,6 +219,7 @@ class TrajectoryPlanning:
 
     def _finish(self, execution: Execution, state: str, reason: str, error: float | None, duration: float | None) -> None:
         with self._lock:
+            self._ended.append(execution.goal_id)
             rules, origin = self._goals.pop(execution.goal_id, ({}, None))
             if execution.goal_id in self._stopping:
                 self._stopping.discard(execution.goal_id)

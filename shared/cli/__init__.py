@@ -7,11 +7,14 @@ import logging
 import signal
 import sys
 
-from shared.cli import imitate, reach, record, replay, status, train, up
+import importlib
+
 from shared.errors import MimicError
 from shared.router import DEFAULT_ENDPOINT
 
-COMMANDS = {"up": up, "replay": replay, "record": record, "status": status, "train": train, "reach": reach, "imitate": imitate}
+# imported when used: mimic replay need not load what imitate and reach need (matplotlib, MuJoCo), and a
+# Ctrl-C while a command's modules load ends it quietly (main)
+COMMANDS = {name: f"shared.cli.{name}" for name in ("up", "replay", "record", "status", "train", "reach", "imitate")}
 
 
 def bus_options(parser: argparse.ArgumentParser) -> None:
@@ -19,10 +22,12 @@ def bus_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--root", default="mimic", help="key-expression root of the stack (default mimic)")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``mimic`` parser; with ``only`` (a command's name) that command alone, so only its module loads."""
     parser = argparse.ArgumentParser(prog="mimic", description="robots that move like people — the mimic stack")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, module in COMMANDS.items():
+    for name in [only] if only in COMMANDS else COMMANDS:
+        module = importlib.import_module(COMMANDS[name])
         p = sub.add_parser(name, help=module.__doc__.splitlines()[0], description=module.__doc__)
         if getattr(module, "USES_BUS", True):  # mimic train works offline: no --router/--root to offer
             bus_options(p)
@@ -35,12 +40,26 @@ def _interrupt(signum: int, _frame) -> None:
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
+def _quit(signum: int, _frame) -> None:
+    raise SystemExit(130)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {sig: signal.signal(sig, _quit) for sig in signals}  # while the command's modules load: nothing to clean up
+    try:
+        command = next((a for a in argv if not a.startswith("-")), None)  # mimic's own options are -h alone
+        args = build_parser(command).parse_args(argv)
+    except BaseException:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        raise
     logging.basicConfig(level=logging.INFO, format="%(asctime)s mimic %(levelname)s %(message)s")
     # SIGTERM (kill, a supervisor) and SIGHUP (a closed terminal, a dropped ssh session) end a command
     # the way Ctrl-C does: its own clean-up runs (a replay is stopped, a recording closed, a training
     # checkpointed); a command that handles them itself (mimic up, mimic record) sets its own handlers
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _interrupt)
     try:
@@ -51,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # a command with nothing of its own to clean up
         print(f"mimic {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:  # main() called in-process (tests, scripts) leaves the caller's handlers as they were
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

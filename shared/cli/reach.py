@@ -170,6 +170,8 @@ def cancel(session: zenoh.Session, keys: Keys, goal_id: str) -> str:
         stop = result.get("stop_s")
         how = "the arm had not moved" if stop is None else f"the arm brakes to rest in {stop:.2f} s"
         return f"goal {goal_id} cancelled, {how}"
+    if result.get("was") == "ended":
+        return f"goal {goal_id} had already ended; nothing to cancel"
     return f"goal {goal_id} cancelled before trajectory-planning started it; the arm will not move for it"
 
 

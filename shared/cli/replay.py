@@ -106,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
             left = ", ".join(f"body {k} ({n} frame{'s' if n != 1 else ''})" for k, n in others.items())
             print(f"  not replayed: {left}; --body ID replays another")
         if args.no_wait:
+            print(f"  it plays on its own; stop it with: zenoh --connect {args.router} get -s "
+                  f"'{keys.service_request('capture-replay', 'stop')}' --encoder text --decoder text -v '{{\"replay_id\": \"{result['replay_id']}\"}}'")
             return 0
         try:
             last = time.monotonic()

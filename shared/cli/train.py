@@ -5,7 +5,7 @@ rest of ``mimic`` works on a host without torch. Writes OUT/log.csv, OUT/log.jso
 evaluation), OUT/checkpoint.pt (resume with --resume), OUT/policy/ (final actor) and OUT/best/
 (best evaluation so far); --export DIR copies the final actor, the logs and a metadata.json there.
 An OUT that already holds a run is refused unless --resume is given (choose another --out to start
-afresh). Ctrl-C stops at the end of the episode in progress, saves OUT/checkpoint.pt and OUT/policy/
+afresh). Ctrl-C (or SIGTERM, SIGHUP) stops at the end of the episode in progress, saves OUT/checkpoint.pt and OUT/policy/
 there and exits 130 (--resume continues exactly); invalid options exit 2 in one line.
 """
 

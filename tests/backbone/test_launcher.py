@@ -256,3 +256,25 @@ def test_a_noise_value_given_to_mimic_replay_switches_the_noise_on_as_in_imitate
     for argv in (["--jitter-m", "0.05"], ["--noise-jitter-m", "0.05"]):  # imitate's name, and the older one
         assert options(parse(["replay", "deepmimic:walk", *argv]))["noise"] == {"jitter_m": 0.05, "leap_rate": 0.005, "dropout_rate": 0.001}
     assert options(parse(["replay", "deepmimic:walk", "--noise"]))["noise"] == {"jitter_m": 0.006, "leap_rate": 0.005, "dropout_rate": 0.001}
+
+
+def test_ctrl_c_while_a_command_loads_ends_it_quietly_and_leaves_the_callers_handlers(monkeypatch):
+    """mimic reach and imitate take ~0.5 s to load MuJoCo and matplotlib; a Ctrl-C then printed a
+    25-line traceback. Now a command's modules load only when it runs, under a handler that exits 130."""
+    import importlib
+
+    import shared.cli
+
+    real = importlib.import_module
+
+    def interrupted(name, *args):
+        if name == "shared.cli.reach":
+            os.kill(os.getpid(), signal.SIGINT)  # delivered to this (the main) thread before the import returns
+        return real(name, *args)
+
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    monkeypatch.setattr(shared.cli.importlib, "import_module", interrupted)
+    with pytest.raises(SystemExit) as exit_:
+        shared.cli.main(["reach", "0.3", "0.3", "0.3"])
+    assert exit_.value.code == 130
+    assert {sig: signal.getsignal(sig) for sig in before} == before

@@ -253,3 +253,28 @@ def test_a_replay_stops_when_the_client_following_it_is_killed(router, session, 
     finally:
         if cli.poll() is None:
             cli.kill()
+
+
+def test_a_no_wait_replay_plays_on_says_how_to_stop_it_and_hears_who_took_over(router, session, start_service, collect):
+    import re
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    start_service(*SERVICE)
+    frames, status = collect("mimic/capture/skeleton"), collect("mimic/capture/status")
+    done = subprocess.run([sys.executable, "-m", "shared.cli", "replay", "deepmimic:walk", "--loop", "--no-wait", "--router", router],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    [replay_id] = re.findall(r"\(replay (\w+)\)", done.stdout)
+    assert "mimic/service/capture-replay/stop" in done.stdout and f'"replay_id": "{replay_id}"' in done.stdout, done.stdout
+    time.sleep(1.8)
+    assert len(frames.samples) > 39  # past one pass of the 39-frame clip: the client left, the replay plays on
+    other = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"speed": 5}})
+    mine = [s for s in _status(status.samples) if s.replay_id == replay_id]
+    deadline = time.monotonic() + 5
+    while mine[-1].state != "stopped" and time.monotonic() < deadline:
+        time.sleep(0.05)
+        mine = [s for s in _status(status.samples) if s.replay_id == replay_id]
+    assert mine[-1].state == "stopped" and f"replay {other['result']['replay_id']} took over" in mine[-1].detail

@@ -120,6 +120,31 @@ def test_a_goal_cancelled_before_its_waypoints_arrive_is_rejected_and_never_move
         trajectories.close()
 
 
+def test_a_late_cancel_blocks_nothing_and_a_pending_one_refuses_its_waypoints_once(planning, arm, bus):
+    """Cancelling a goal that has ended (the README's fixed id g1, reused) refused every later goal of
+    that id until the service restarted; a cancel before the waypoints refuses those waypoints only."""
+    statuses = Collector(bus, f"{ROOT_KEY}/jaco2/goal_status")
+    try:
+        time.sleep(0.3)
+        goal_id = uuid.uuid4().hex[:8]
+        _send(bus, goal_id, arm.positions + np.linspace(0.0, 0.2, 5)[1:, None])
+        assert _until(statuses, goal_id, ("succeeded", "failed"))[-1].state == "succeeded"
+        assert _cancel(bus, goal_id)["result"]["was"] == "ended"
+        statuses.samples.clear()
+        _send(bus, goal_id, arm.positions - np.linspace(0.0, 0.2, 5)[1:, None])  # the same id, a new goal
+        assert _until(statuses, goal_id, ("succeeded", "failed", "rejected"))[-1].state == "succeeded"
+
+        pending = uuid.uuid4().hex[:8]
+        assert _cancel(bus, pending)["result"]["was"] == "pending"
+        _send(bus, pending, arm.positions + np.linspace(0.0, 0.2, 5)[1:, None])
+        assert _until(statuses, pending, ("rejected",))[-1].reason.startswith("cancelled")
+        statuses.samples.clear()
+        _send(bus, pending, arm.positions + np.linspace(0.0, 0.2, 5)[1:, None])  # sent again: a goal again
+        assert _until(statuses, pending, ("succeeded", "failed", "rejected"))[-1].state == "succeeded"
+    finally:
+        statuses.close()
+
+
 def test_cancel_without_a_goal_id_is_refused(planning, bus):
     answer = _cancel(bus, "")
     assert not answer["ok"] and "goal_id" in answer["error"]

@@ -80,6 +80,16 @@ def test_a_damaged_policy_is_refused_with_a_model_error_naming_the_file_and_the_
         Policy.load(damaged(good, tmp_path, how))
     for word in CASES[how]:
         assert word in str(caught.value), (word, str(caught.value))
+    # torch's own text is cut to the fact: no terminal colours, no advice to load it unsafely
+    assert "\x1b[" not in str(caught.value) and "weights_only" not in str(caught.value)
+
+
+def test_a_missing_actor_is_called_missing(good, tmp_path):
+    folder = damaged(good, tmp_path, "missing_field")
+    (folder / "policy.json").write_text((good / "policy.json").read_text())
+    (folder / "actor.pt").unlink()
+    with pytest.raises(ModelError, match="actor.pt: missing"):
+        Policy.load(folder)
 
 
 def test_a_consistent_policy_of_other_sizes_than_the_env_is_refused_naming_the_size(tmp_path):

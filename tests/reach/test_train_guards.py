@@ -34,16 +34,19 @@ def test_a_folder_holding_a_run_is_refused_without_resume_and_left_as_it_was(tmp
     assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
 
 
-def test_ctrl_c_saves_a_checkpoint_at_the_step_reached_and_resume_continues_as_the_uninterrupted_run(tmp_path, capsys,
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
+def test_ctrl_c_saves_a_checkpoint_at_the_step_reached_and_resume_continues_as_the_uninterrupted_run(sig, tmp_path, capsys,
                                                                                                      monkeypatch):
-    assert train(tmp_path / "full", 120) == 0
+    """Ctrl-C, a kill or a closed terminal (SIGHUP lost everything since the last periodic checkpoint)."""
+    if sig == "SIGINT":
+        assert train(tmp_path / "full", 120) == 0
     calls = [0]
     real = train_module.rollout
 
     def interrupting(*args, **kwargs):
         calls[0] += 1
         if calls[0] == 2:  # Ctrl-C during the second training episode
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), getattr(signal, sig))
         return real(*args, **kwargs)
 
     monkeypatch.setattr(train_module, "rollout", interrupting)
@@ -60,10 +63,21 @@ def test_ctrl_c_saves_a_checkpoint_at_the_step_reached_and_resume_continues_as_t
     assert saved["loop"]["episodes"] == 2 and 2 <= steps <= 40
     assert f"interrupted at step {steps};" in line and str(tmp_path / "part" / "checkpoint.pt") in line and "--resume" in line
     assert (tmp_path / "part" / "policy" / "actor.pt").is_file()
+    assert not (tmp_path / "part" / "checkpoint.pt.part").exists()
+    if sig != "SIGINT":
+        return  # the resume below is the same for every signal
     monkeypatch.setattr(train_module, "rollout", real)
     assert train(tmp_path / "part", 120, "--resume") == 0
     full, resumed = actor(tmp_path / "full"), actor(tmp_path / "part")
     assert all(torch.equal(full[k], resumed[k]) for k in full)
+
+
+def test_an_out_that_is_a_file_is_refused_in_one_line(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    for extra in ((), ("--resume",)):
+        assert train(afile, 60, *extra) == 2
+        assert "--out" in capsys.readouterr().out and afile.read_text() == "not a folder"
 
 
 def test_an_export_path_that_cannot_be_written_is_refused_before_training(tmp_path, capsys):
