@@ -34,7 +34,7 @@ import time
 from collections import Counter
 
 from services.policy_inference.contract import CONTRACT, Settings
-from services.policy_inference.env import ReachEnv
+from services.policy_inference.env import ReachEnv, WorkingRegion
 from services.policy_inference.rollout import HUMAN_RULES, GoalRejected, ReachPlanner, RolloutResult, RolloutSettings, dls_policy
 from shared import codec
 from shared.bus import Node
@@ -78,6 +78,7 @@ class PolicyInference:
         self._reasons: Counter[str] = Counter()
         self._lock = threading.Lock()
         self.planner: ReachPlanner | None = None
+        self.region: WorkingRegion | None = None  # where the policy was trained (None: the dls baseline, no region)
         self.load_error = ""
         # the rule-blind baseline is never refined, and a rollout that never stops leaves no steps to refine in
         refine = settings.refine and settings.planner == "policy" and settings.stop_on != "never"
@@ -92,6 +93,10 @@ class PolicyInference:
                 policy = Policy.load(settings.policy)
                 planner = ReachPlanner(policy, rollout)
                 policy.check_env(planner.env, settings.policy / "policy.json")  # sizes, before any goal
+                # the targets it learned (policies from before the record: the default region)
+                recorded = policy.stats.get("region")
+                self.region = WorkingRegion() if recorded is None else WorkingRegion.from_json(recorded)
+                node.detail["policy_region"] = self.region.to_json()
                 self.planner = planner
                 node.detail["policy"] = str(settings.policy)
                 node.detail["policy_command"] = policy.stats.get("command", "")
@@ -153,9 +158,21 @@ class PolicyInference:
             tolerance_m=goal.tolerance_m,
             rules=rule_summary(result),
             policy_steps=result.policy_steps,
+            notes=self._notes(result.goal),
         )
         log.info("goal %s: %d steps (%d refined), predicted error %.4f m, all rules at end %s (%.1f ms)", goal.goal_id,
                  result.steps, result.refined_steps, result.final_error_m, result.held_at_end["all_hold"], plan_ms)
+
+
+    def _notes(self, goal) -> tuple[str, ...]:
+        """What the user should know of a plan: a goal outside the region the policy learned is
+        planned anyway (the rule planner may still finish it), but expect a larger error."""
+        region = self.region
+        if region is None or region.contains(goal):
+            return ()
+        return (f"the goal is outside the region the policy was trained on (radius {region.radius_m[0]:.2f}–"
+                f"{region.radius_m[1]:.2f} m from the shoulder, elevation {region.elevation_rad[0]:+.2f} to "
+                f"{region.elevation_rad[1]:+.2f} rad, above {region.min_height_m:.2f} m): expect a larger error",)
 
 
 def main(settings: Settings) -> None:

@@ -218,6 +218,8 @@ def _show(follower: _Follower, target: np.ndarray, event: JointWaypoints | GoalS
         split = f"{steps} policy steps" if own == steps else f"{steps} steps ({own} policy, {steps - own} rule refinement)"
         print(f"planned by {event.header.source}: {split}, predicted error "
               f"{100 * event.predicted_error_m:.2f} cm; {_rules_line(event.rules)}")
+        for note in event.notes:
+            print(f"  note: {note}")
     elif event.state == "planned":
         print(f"timed by {event.header.source}: {event.reason}")
     elif event.state == "rejected":

@@ -39,12 +39,12 @@ class GoalStatus(Message):
 class JointWaypoints(Message):
     """The policy's joint-angle sequence Φ for one goal (training host → control host).
 
-    Version 3 added ``policy_steps`` (optional: without it every waypoint is the policy's), so
-    version 2 messages still decode (MIN_VERSION).
+    Version 3 added ``policy_steps`` (optional: without it every waypoint is the policy's), version
+    4 ``notes`` (optional, none by default), so version 2 and 3 messages still decode (MIN_VERSION).
     """
 
     SCHEMA = "mimic.JointWaypoints"
-    VERSION = 3  # 2: tolerance_m; 3: policy_steps
+    VERSION = 4  # 2: tolerance_m; 3: policy_steps; 4: notes
     MIN_VERSION: ClassVar[int] = 2
 
     goal_id: str
@@ -57,6 +57,9 @@ class JointWaypoints(Message):
     policy_steps: int | None = Field(
         default=None, ge=0, description="waypoints 1..policy_steps are the policy's, the later ones the rule "
         "planner's refinement (policy-inference --refine); None: all of them the policy's")
+    notes: tuple[str, ...] = Field(
+        default=(), description="what the planner wants the user to know of this plan (e.g. a goal outside the "
+        "region the policy was trained on)")
 
     @model_validator(mode="after")
     def _consistent(self) -> "JointWaypoints":

@@ -98,11 +98,12 @@ def _payload(obj: dict) -> bytes:
     return codec.msgpack.packb(codec._pack_floats(obj))
 
 
-def _older(schema: str, version: int, field: str) -> dict:
-    """A sample message as its older ``version`` wrote it: the header says so and ``field`` is absent."""
+def _older(schema: str, version: int, *fields: str) -> dict:
+    """A sample message as its older ``version`` wrote it: the header says so and ``fields`` are absent."""
     obj = SAMPLES[schema].model_dump(mode="python")
     old = {**obj, "header": {**obj["header"], "version": version}}
-    old.pop(field, None)
+    for field in fields:
+        old.pop(field, None)
     return old
 
 
@@ -127,9 +128,11 @@ def test_joint_waypoints_v3_adds_policy_steps_and_still_reads_v2():
     from shared.messages import JointWaypoints
 
     obj = SAMPLES["mimic.JointWaypoints"].model_dump(mode="python")
-    assert obj["header"]["version"] == JointWaypoints.VERSION == 3
-    decoded = codec.decode(_payload(_older("mimic.JointWaypoints", 2, "policy_steps")), JointWaypoints)
-    assert decoded.policy_steps is None and decoded.header.version == 2
+    assert obj["header"]["version"] == JointWaypoints.VERSION == 4
+    decoded = codec.decode(_payload(_older("mimic.JointWaypoints", 2, "policy_steps", "notes")), JointWaypoints)
+    assert decoded.policy_steps is None and decoded.header.version == 2 and decoded.notes == ()
+    v3 = codec.decode(_payload(_older("mimic.JointWaypoints", 3, "notes")), JointWaypoints)  # v4 added notes
+    assert v3.notes == () and v3.header.version == 3
     rows = len(obj["waypoints"]) // len(obj["names"])
     assert codec.decode(_payload({**obj, "policy_steps": rows - 1}), JointWaypoints).policy_steps == rows - 1
     for bad_steps in (rows, -1):

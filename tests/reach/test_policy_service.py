@@ -244,3 +244,22 @@ def test_a_rollout_that_collides_is_rejected_and_no_waypoints_are_sent(router, b
         statuses.close()
         waypoints.close()
         svc.stop()
+
+
+def test_a_goal_outside_the_region_the_policy_learned_is_planned_with_a_note_saying_so(service, bus, goal_pub):
+    """Before, such a goal ran 10 s of motion and ended 'not reached' with no hint why. This policy
+    records no region, so it has the default one (radius 0.45-0.78 m, elevation +-0.35 rad)."""
+    waypoints, statuses = _listen(bus)
+    try:
+        time.sleep(0.2)
+        inside, outside = _send_goal(goal_pub, (0.35, 0.40, 0.30)), _send_goal(goal_pub, (0.6, 0.0, 0.8))
+        _wait(lambda: len(waypoints.samples) >= 2)
+        [near] = _decoded(waypoints, JointWaypoints, inside)
+        [far] = _decoded(waypoints, JointWaypoints, outside)
+        assert near.notes == ()
+        [note] = far.notes
+        assert "outside the region the policy was trained on" in note and "0.45–0.78 m" in note
+        assert service.health(bus)["detail"]["policy_region"]["radius_m"] == [0.45, 0.78]
+    finally:
+        waypoints.close()
+        statuses.close()

@@ -58,3 +58,12 @@ def test_a_preempted_goal_prints_no_mid_motion_error_as_final(capsys):
 def test_the_help_gives_the_exit_codes_of_no_router_and_of_ctrl_c():
     text = " ".join(build_parser()._subparsers._group_actions[0].choices["reach"].format_help().split())
     assert "no router at --router" in text and "130 interrupted" in text
+
+
+def test_the_planners_notes_follow_the_plan_line(capsys):
+    note = "the goal is outside the region the policy was trained on (radius 0.45–0.78 m ...): expect a larger error"
+    follower = _Events(_waypoints().model_copy(update={"notes": (note,)}), _status("planned", "timed"),
+                       _status("executing", "streaming"), _status("succeeded", "at rest", error_m=0.002, duration_s=1.0))
+    assert _follow(follower, TARGET, ARGS) == REACHED
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("planned by") and lines[1] == f"  note: {note}", lines
