@@ -23,7 +23,9 @@ shortest jerk-limited trajectory (`TrajectoryPlanner.stop`), and the goal ends "
 starting "cancelled" once the arm is at rest. A goal cancelled before its waypoints arrive (still
 being planned by policy-inference) is rejected with reason "cancelled" when they do (within
 CANCEL_HOLD_S; once: a later goal of the same id is a new goal). A cancel of a goal that has ended
-changes nothing (``"was": "ended"``).
+changes nothing (``"was": "ended"``). A goal whose sender holds the liveliness token
+``<root>/client/reach/<goal_id>`` (``mimic reach`` does) is cancelled the same way when the token
+goes: the sender was killed or lost its link.
 Nothing here imports torch (tests/planning/test_planning_service.py checks it).
 """
 
@@ -35,6 +37,7 @@ import time
 from collections import Counter, deque
 
 import numpy as np
+import zenoh
 
 from services.trajectory_planning.contract import CONTRACT, Settings
 from services.trajectory_planning.execution import Execution, MeasuredState, SettleSettings, Tick
@@ -89,6 +92,7 @@ class TrajectoryPlanning:
         self._cancelled: dict[str, float] = {}  # goal id -> when it was cancelled before its waypoints came
         self._ended: deque[str] = deque(maxlen=FINISHED_KEPT)  # ids of goals that ended (any final state)
         self._stopping: set[str] = set()  # ids whose motion is braking to rest after a cancel
+        self._watch = None  # the liveliness subscriber on the running goal's client token, if it has one
         node.detail["rejected_waypoints"] = {}
         node.detail["planner_fallbacks"] = 0  # plans made with Ruckig sections throughout (the spline did not fit)
         node.detail["active_goal"] = None
@@ -116,9 +120,12 @@ class TrajectoryPlanning:
         # Planned under the lock (≈ 1 ms): a motion in progress cannot advance between the setpoint the
         # new plan starts from and the switch to it.
         with self._lock:
-            self._plan(message)
+            accepted = self._plan(message)
+        if accepted:  # outside the lock: the lookup is a round trip to the router, the loop must not wait on it
+            self._watch_client(message.goal_id)
 
-    def _plan(self, message: JointWaypoints) -> None:
+    def _plan(self, message: JointWaypoints) -> bool:
+        """Plan and start the goal; False when its waypoints were refused."""
         origin = message.header.origin_stamp_s
         with self._lock:
             now = time.monotonic()
@@ -128,7 +135,7 @@ class TrajectoryPlanning:
             self.node.reject(self.waypoints_key, f"goal {message.goal_id}: cancelled before its waypoints arrived")
             self._rejected(message.goal_id, "cancelled", "cancelled: the goal was cancelled before its waypoints arrived; "
                            "the arm was not moved", origin)
-            return
+            return False
         try:
             waypoints = in_joint_order(message.names, message.matrix())
             start, how, continuing = self._start_state()
@@ -137,11 +144,11 @@ class TrajectoryPlanning:
         except WaypointError as exc:
             self.node.reject(self.waypoints_key, f"goal {message.goal_id}: {exc}")
             self._rejected(message.goal_id, exc.reason, str(exc), origin)
-            return
+            return False
         except SolverError as exc:
             self.node.error(f"goal {message.goal_id}: planner failed: {exc}")
             self._rejected(message.goal_id, "solver", str(exc), origin)
-            return
+            return False
         self.trajectory.send(
             origin_stamp_s=origin, goal_id=message.goal_id, names=JACO2_JOINTS,
             times_s=tuple(trajectory.times_s.tolist()), positions=tuple(trajectory.positions.ravel().tolist()),
@@ -160,6 +167,32 @@ class TrajectoryPlanning:
         self.node.detail["active_goal"] = message.goal_id
         if previous is not None and not previous.done:
             self._finish(previous, "failed", f"preempted by goal {message.goal_id}", None, None)
+        return True
+
+    def _watch_client(self, goal_id: str) -> None:
+        """A goal whose sender holds the token ``<root>/client/reach/<goal_id>`` (``mimic reach``) is
+        cancelled when the token goes: the sender was killed or lost its link, and nobody follows the
+        motion any more. A goal put without a token (the zenoh CLI, a script) runs to its end."""
+        key = self.node.keys.client_token("reach", goal_id)
+        liveliness = self.node.session.liveliness()
+
+        def on_token(sample) -> None:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                with self._lock:
+                    active = self._active
+                    running = active is not None and active.goal_id == goal_id and not active.done
+                if running and goal_id not in self._stopping:
+                    log.info("goal %s: its client is gone; cancelling it", goal_id)
+                    self.cancel({"goal_id": goal_id})
+
+        watch = liveliness.declare_subscriber(key, on_token)  # before the lookup: a token gone in between is seen
+        if not any(r.ok for r in liveliness.get(key, timeout=1.0)):
+            watch.undeclare()  # no client follows this goal
+            watch = None
+        with self._lock:
+            old, self._watch = self._watch, watch
+        if old is not None:
+            old.undeclare()  # one goal runs at a time: the previous goal's watch is done with
 
     def cancel(self, body: dict) -> dict:
         """The ``cancel`` request: stop ``body["goal_id"]``'s motion (see the module docstring).
@@ -260,6 +293,9 @@ class TrajectoryPlanning:
         interpreter exit, where nanobind reports them as leaks."""
         with self._lock:
             self._active = None
+            watch, self._watch = self._watch, None
+        if watch is not None:
+            watch.undeclare()
         self.planner = None  # type: ignore[assignment]
 
     def run(self) -> None:

@@ -138,6 +138,8 @@ def _run(args: argparse.Namespace) -> int:
         if not _alive(session, keys, "simulation-jaco2"):
             print("mimic reach: note: no simulation-jaco2 is running; the motion can only be executed by a real arm")
         follower = _Follower(session, keys, goal_id)
+        # held while this command follows the goal: killed or cut off, trajectory-planning cancels it
+        token = session.liveliness().declare_token(keys.client_token("reach", goal_id))  # noqa: F841 - a dropped token is undeclared
         try:
             time.sleep(SUBSCRIBE_SETTLE_S)
             publisher = session.declare_publisher(keys.topic("jaco2/goal"), encoding=zenoh.Encoding(codec.encoding_of(ReachGoal)))

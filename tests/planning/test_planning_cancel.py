@@ -218,3 +218,22 @@ def test_mimic_reach_cancels_its_goal_when_the_timeout_passes(router, inference,
         assert final.reason.startswith("cancelled")
     finally:
         statuses.close()
+
+
+def test_a_goal_whose_mimic_reach_is_killed_is_cancelled_and_one_put_without_a_client_runs_on(router, inference, arm, bus):
+    """kill -9 leaves mimic reach no clean-up: its liveliness token mimic/client/reach/<id> goes with its
+    session, and trajectory-planning cancels the goal (before, the arm finished a motion nobody followed)."""
+    statuses = Collector(bus, f"{ROOT_KEY}/jaco2/goal_status")
+    try:
+        reach = _Reach(router, "0.35", "-0.40", "0.30", "--goal-id", "kill9", "--timeout", "60")
+        reach.wait_for("executing")
+        time.sleep(0.5)
+        reach.proc.send_signal(signal.SIGKILL)
+        reach.proc.wait(10)
+        final = _until(statuses, "kill9", ("succeeded", "failed"))[-1]
+        assert final.state == "failed" and final.reason.startswith("cancelled"), final.reason
+        # a goal with no client token (put with the zenoh CLI, a script) is nobody's to cancel
+        _send(bus, "nobody1", arm.positions + np.linspace(0.0, 0.2, 5)[1:, None])
+        assert _until(statuses, "nobody1", ("succeeded", "failed"))[-1].state == "succeeded"
+    finally:
+        statuses.close()
