@@ -189,14 +189,19 @@ class _Reach:
         return code, "".join(self.out), self.proc.stderr.read()
 
 
+def _signalled_mid_motion(router: str, goal_id: str, sig: int) -> _Reach:
+    """`mimic reach` to a goal, sent ``sig`` 0.5 s into the motion."""
+    reach = _Reach(router, "0.35", "-0.40", "0.30", "--goal-id", goal_id, "--timeout", "60")
+    reach.wait_for("executing")
+    time.sleep(0.5)
+    reach.proc.send_signal(sig)
+    return reach
+
+
 def test_ctrl_c_in_mimic_reach_cancels_the_goal_stops_the_arm_and_exits_130_in_one_line(router, inference, arm, bus):
     statuses = Collector(bus, f"{ROOT_KEY}/jaco2/goal_status")
     try:
-        reach = _Reach(router, "0.35", "-0.40", "0.30", "--goal-id", "ctrlc1", "--timeout", "60")
-        reach.wait_for("executing")
-        time.sleep(0.5)
-        reach.proc.send_signal(signal.SIGINT)
-        code, out, err = reach.finish()
+        code, out, err = _signalled_mid_motion(router, "ctrlc1", signal.SIGINT).finish()
         assert code == 130, out + err
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
         [line] = [x for x in out.splitlines() if "interrupted" in x]
@@ -225,11 +230,7 @@ def test_a_goal_whose_mimic_reach_is_killed_is_cancelled_and_one_put_without_a_c
     session, and trajectory-planning cancels the goal (before, the arm finished a motion nobody followed)."""
     statuses = Collector(bus, f"{ROOT_KEY}/jaco2/goal_status")
     try:
-        reach = _Reach(router, "0.35", "-0.40", "0.30", "--goal-id", "kill9", "--timeout", "60")
-        reach.wait_for("executing")
-        time.sleep(0.5)
-        reach.proc.send_signal(signal.SIGKILL)
-        reach.proc.wait(10)
+        _signalled_mid_motion(router, "kill9", signal.SIGKILL).proc.wait(10)
         final = _until(statuses, "kill9", ("succeeded", "failed"))[-1]
         assert final.state == "failed" and final.reason.startswith("cancelled"), final.reason
         # a goal with no client token (put with the zenoh CLI, a script) is nobody's to cancel
