@@ -40,14 +40,15 @@ class CaptureReplay:
         """Read the recording (errors go back to the caller) and start playing it; a replay with an
         owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
+        stop = threading.Event()
+        watch = self._watch_owner(options, stop) if options.owner else None  # refused here, the one playing plays on
         with self._lock:
             if self._thread is not None and self._current is not None:  # the one playing is told who took over
                 self._taken_over[self._current] = options.replay_id
         self.stop()
         with self._lock:
-            self._stop = stop = threading.Event()
+            self._stop = stop
             self.finished.clear()
-            watch = self._watch_owner(options, stop) if options.owner else None
             self._thread = threading.Thread(target=self._play, args=(seq, options, stop, watch), daemon=True, name="replay")
             self._current = options.replay_id
             self._thread.start()

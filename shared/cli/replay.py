@@ -120,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
                         if not _alive(session, keys, instance):
                             print(f"mimic replay: capture-replay is gone (instance {instance}: no status for "
                                   f"{STATUS_SILENCE_S:.0f} s and no liveliness token; one restarted does not resume "
-                                  "the replay); the replay is lost")
+                                  "the replay), or this command lost its link to the router (then capture-replay "
+                                  "stopped the replay when this command's token went); the replay is lost")
                             return 1
                         last = time.monotonic()
                     continue

@@ -180,10 +180,10 @@ def test_the_reply_names_the_bodies_not_replayed(tmp_path, session, start_servic
 def test_a_replay_whose_owner_has_no_token_is_refused_and_a_stop_for_another_replay_is_ignored(session, start_service, collect):
     svc = start_service(*SERVICE)
     status = collect("mimic/capture/status")
-    refused = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "owner": "gone-client"})
-    assert not refused["ok"] and "no liveliness token" in refused["error"]
     reply = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"loop": True}})
     assert reply["ok"]
+    refused = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "owner": "gone-client"})
+    assert not refused["ok"] and "no liveliness token" in refused["error"]  # and the replay playing plays on:
     assert query_json(session, "mimic/service/capture-replay/stop", {"replay_id": "someone-else"}) == {"ok": True, "result": {"stopped": False}}
     time.sleep(0.5)
     assert "stopped" not in [s.state for s in _status(status.samples)]
