@@ -29,7 +29,7 @@ import zenoh  # noqa: E402
 
 from shared import codec  # noqa: E402
 from shared.cli.busclient import open_client, request  # noqa: E402
-from shared.cli.replay import check_options  # noqa: E402
+from shared.cli.replay import add_noise_arguments, check_options, noise_options  # noqa: E402
 from shared.errors import DecodeError, MimicError  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.launcher import Supervisor  # noqa: E402
@@ -56,11 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stop", type=float, default=None, help="replay window end [s]")
     p.add_argument("--passes", type=int, default=1, help="replay the window this many times back to back (looped)")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (30 Hz clip at --speed 3.33 = 100 Hz frames)")
-    p.add_argument("--noise", action="store_true", help="Kinect noise model on (implied by any --noise-* value)")
-    p.add_argument("--noise-jitter-m", type=float, default=None, help="noise: jitter std [m] (default 0.006)")
-    p.add_argument("--noise-leap-rate", type=float, default=None, help="noise: leaping errors per frame (default 0.005)")
-    p.add_argument("--noise-dropout-rate", type=float, default=None, help="noise: drop-outs per joint and frame (default 0.001)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    add_noise_arguments(p)
     p.add_argument("--settle-s", type=float, default=1.0, help="standing time after the reset, before the clip [s]")
     p.add_argument("--tail-s", type=float, default=1.0, help="recording time after the clip's last frame [s]")
     p.add_argument("--video", action=argparse.BooleanOptionalAction, default=True, help="render video.mp4 (default on)")
@@ -184,9 +180,7 @@ def clip_folders(clips: list[str]) -> list[str]:
 def replay_body(args: argparse.Namespace, clip: str) -> dict:
     body: dict = {"path": clip_path(clip), "seed": args.seed,
                   "timing": {"speed": args.speed, "start_s": args.start, "stop_s": args.stop, "loop": args.passes > 1}}
-    noise = {k: v for k, v in (("jitter_m", args.noise_jitter_m), ("leap_rate", args.noise_leap_rate),
-                               ("dropout_rate", args.noise_dropout_rate)) if v is not None}
-    if args.noise or noise:
+    if (noise := noise_options(args)) is not None:
         body["noise"] = noise
     return body
 
@@ -342,8 +336,7 @@ def _or_dash(value) -> str:
 
 def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    batch = {"bypass": args.bypass, "clips": summaries, "noise": args.noise or any(
-        v is not None for v in (args.noise_jitter_m, args.noise_leap_rate, args.noise_dropout_rate))}
+    batch = {"bypass": args.bypass, "clips": summaries, "noise": noise_options(args) is not None}
     (out / "batch.json").write_text(json.dumps(batch, indent=2) + "\n")
     lines = ["| clip | falls | WBF D | WBF S | LLF D | LLF S | switches (false) | capture→command p99 [ms] |", "|---|---|---|---|---|---|---|---|"]
     for name, s in summaries.items():

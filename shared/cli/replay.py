@@ -22,25 +22,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--loop", action="store_true", help="loop until stopped")
     p.add_argument("--start", type=float, default=0.0, help="start offset [s]")
     p.add_argument("--stop", type=float, default=None, help="stop offset [s]")
-    p.add_argument("--noise", action="store_true", help="apply the Kinect noise model (implied by any --noise-* value)")
-    # the names mimic imitate takes; the short ones are the older spellings
-    p.add_argument("--noise-jitter-m", "--jitter-m", dest="jitter_m", type=float, default=None,
-                   help=f"noise: per-joint jitter std [m] (default {NOISE_DEFAULTS['jitter_m']})")
-    p.add_argument("--noise-leap-rate", "--leap-rate", dest="leap_rate", type=float, default=None,
-                   help=f"noise: leaping errors per frame (default {NOISE_DEFAULTS['leap_rate']})")
-    p.add_argument("--noise-dropout-rate", "--dropout-rate", dest="dropout_rate", type=float, default=None,
-                   help=f"noise: drop-outs per joint and frame (default {NOISE_DEFAULTS['dropout_rate']})")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    add_noise_arguments(p, old_names=True)
     p.add_argument("--body", type=int, default=None, help="NTU files: the bodyID to replay")
     p.add_argument("--no-wait", action="store_true", help="return once the replay has started")
 
 
-NOISE_DEFAULTS = {k: NoiseSettings.model_fields[k].default for k in ("jitter_m", "leap_rate", "dropout_rate")}  # the service's
+NOISE_OPTIONS = {"jitter_m": "per-joint jitter std [m]", "leap_rate": "leaping errors per frame",
+                 "dropout_rate": "drop-outs per joint and frame"}  # NoiseSettings fields a user sets
 
 
-def noise_values(args: argparse.Namespace) -> dict:
-    """The noise model's values: those given, the defaults for the others."""
-    return {k: default if getattr(args, k) is None else getattr(args, k) for k, default in NOISE_DEFAULTS.items()}
+def add_noise_arguments(p: argparse.ArgumentParser, old_names: bool = False) -> None:
+    """The Kinect noise model's options, as mimic replay and mimic imitate take them (``old_names``:
+    also replay's earlier --jitter-m, --leap-rate, --dropout-rate)."""
+    p.add_argument("--noise", action="store_true", help="apply the Kinect noise model (implied by any --noise-* value)")
+    for field, what in NOISE_OPTIONS.items():
+        flag = field.replace("_", "-")
+        names = [f"--noise-{flag}", f"--{flag}"] if old_names else [f"--noise-{flag}"]
+        p.add_argument(*names, dest=f"noise_{field}", type=float, default=None,
+                       help=f"noise: {what} (default {NoiseSettings.model_fields[field].default})")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+
+
+def noise_options(args: argparse.Namespace) -> dict | None:
+    """The replay request's ``noise`` (the values given; capture-replay's defaults fill the rest), or
+    None when the noise model is off: --noise, or any noise value, switches it on."""
+    given = {k: v for k in NOISE_OPTIONS if (v := getattr(args, f"noise_{k}")) is not None}
+    return given if args.noise or given else None
 
 
 def options(args: argparse.Namespace) -> dict:
@@ -48,8 +55,8 @@ def options(args: argparse.Namespace) -> dict:
     if Path(path).exists():
         path = str(Path(path).resolve())
     body: dict = {"path": path, "timing": {"speed": args.speed, "loop": args.loop, "start_s": args.start, "stop_s": args.stop}, "seed": args.seed, "body": args.body}
-    if args.noise or any(getattr(args, k) is not None for k in NOISE_DEFAULTS):  # a noise value asks for the noise
-        body["noise"] = noise_values(args)
+    if (noise := noise_options(args)) is not None:
+        body["noise"] = noise
     return body
 
 

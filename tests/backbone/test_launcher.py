@@ -254,8 +254,12 @@ def test_a_noise_value_given_to_mimic_replay_switches_the_noise_on_as_in_imitate
     parse = build_parser().parse_args
     assert "noise" not in options(parse(["replay", "deepmimic:walk"]))
     for argv in (["--jitter-m", "0.05"], ["--noise-jitter-m", "0.05"]):  # imitate's name, and the older one
-        assert options(parse(["replay", "deepmimic:walk", *argv]))["noise"] == {"jitter_m": 0.05, "leap_rate": 0.005, "dropout_rate": 0.001}
-    assert options(parse(["replay", "deepmimic:walk", "--noise"]))["noise"] == {"jitter_m": 0.006, "leap_rate": 0.005, "dropout_rate": 0.001}
+        assert options(parse(["replay", "deepmimic:walk", *argv]))["noise"] == {"jitter_m": 0.05}  # the rest: the service's
+    assert options(parse(["replay", "deepmimic:walk", "--noise"]))["noise"] == {}
+    from services.capture_replay.contract import ReplayOptions
+
+    sent = ReplayOptions.model_validate(options(parse(["replay", "deepmimic:walk", "--noise-leap-rate", "0.01"])))
+    assert sent.noise is not None and (sent.noise.leap_rate, sent.noise.jitter_m) == (0.01, 0.006)
 
 
 def test_ctrl_c_while_a_command_loads_ends_it_quietly_and_leaves_the_callers_handlers(monkeypatch):
