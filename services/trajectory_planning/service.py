@@ -131,8 +131,8 @@ class TrajectoryPlanning:
             now = time.monotonic()
             self._cancelled = {g: t for g, t in self._cancelled.items() if now - t <= CANCEL_HOLD_S}
             cancelled = self._cancelled.pop(message.goal_id, None) is not None  # refuses these waypoints once
-        if cancelled:
-            self.node.reject(self.waypoints_key, f"goal {message.goal_id}: cancelled before its waypoints arrived")
+        if cancelled:  # a valid message its sender no longer wants: counted under rejected_waypoints, not as bad input
+            log.info("goal %s: cancelled before its waypoints arrived; they are refused", message.goal_id)
             self._rejected(message.goal_id, "cancelled", "cancelled: the goal was cancelled before its waypoints arrived; "
                            "the arm was not moved", origin)
             return False

@@ -110,11 +110,16 @@ def test_a_goal_cancelled_before_its_waypoints_arrive_is_rejected_and_never_move
     try:
         time.sleep(0.3)
         goal_id = uuid.uuid4().hex[:8]
+        before = planning.health(bus)
         assert _cancel(bus, goal_id)["result"]["was"] == "pending"
         _send(bus, goal_id, arm.positions + np.linspace(0.0, 0.5, 5)[1:, None])
         [status] = _until(statuses, goal_id, ("rejected",))
         assert status.reason.startswith("cancelled")
         assert trajectories.samples == []
+        after = planning.health(bus)
+        # valid waypoints refused at their sender's request are not bad input: health's rejected count stays
+        assert after["rejected"] == before["rejected"]
+        assert after["detail"]["rejected_waypoints"].get("cancelled", 0) == before["detail"]["rejected_waypoints"].get("cancelled", 0) + 1
     finally:
         statuses.close()
         trajectories.close()
