@@ -4,7 +4,8 @@ Exit status: 0 reached (end-effector error measured in physics ≤ tolerance), 1
 reached (also a goal preempted by another, and, as for every mimic command, no router at
 --router), 2 rejected (by policy-inference or trajectory-planning, with the reason), 3 no answer
 (a service is not running, or the timeout passed: the goal is then cancelled), 130 interrupted
-(Ctrl-C: the goal is cancelled, the arm brakes to rest).
+(Ctrl-C: the goal is cancelled, the arm brakes to rest; a Ctrl-C after the outcome was printed, while
+the command closes, keeps the outcome's code).
 """
 
 from __future__ import annotations
@@ -112,15 +113,29 @@ def _alive(session: zenoh.Session, keys: Keys, service: str) -> bool:
     return any(r.ok for r in session.liveliness().get(f"{keys.root}/service/{service}/*", timeout=2.0))
 
 
+class _Progress:
+    """How far the command got, for a Ctrl-C that escapes its goal's own handler."""
+
+    def __init__(self) -> None:
+        self.sent: str | None = None  # the goal id, once the goal went out
+        self.code: int | None = None  # the exit code, once the outcome was printed
+
+
 def run(args: argparse.Namespace) -> int:
+    progress = _Progress()
     try:
-        return _run(args)
-    except KeyboardInterrupt:  # before the goal went out (the goal's own handler cancels it)
-        print("mimic reach: interrupted; no goal was sent")
+        return _run(args, progress)
+    except KeyboardInterrupt:
+        if progress.code is not None:  # interrupted again while closing: the outcome was printed already
+            return progress.code
+        if progress.sent is not None:  # not reached in practice: the goal's own handler cancels it
+            print(f"mimic reach: interrupted; goal {progress.sent} was sent and may still run")
+        else:
+            print("mimic reach: interrupted; no goal was sent")
         return INTERRUPTED
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, progress: _Progress) -> int:
     keys = Keys(args.root)
     goal_id = args.goal_id or uuid.uuid4().hex[:8]
     target = np.array([args.x, args.y, args.z])
@@ -145,15 +160,20 @@ def _run(args: argparse.Namespace) -> int:
             publisher = session.declare_publisher(keys.topic("jaco2/goal"), encoding=zenoh.Encoding(codec.encoding_of(ReachGoal)))
             try:
                 publisher.put(codec.encode(goal))
+                progress.sent = goal_id
                 print(f"goal {goal_id}: reach ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in the Jaco2 base frame, "
                       f"tolerance {100 * args.tolerance:.2f} cm")
                 code = _follow(follower, target, args)
                 if code is None:
                     print(f"mimic reach: no final status within {args.timeout:g} s; {cancel(session, keys, goal_id)}")
-                    return NO_ANSWER
+                    code = NO_ANSWER
+                progress.code = code
                 return code
             except KeyboardInterrupt:
+                if progress.code is not None:  # after the outcome was printed: nothing left to cancel or say
+                    raise
                 print(f"mimic reach: interrupted; {cancel(session, keys, goal_id)}")
+                progress.code = INTERRUPTED
                 return INTERRUPTED
             finally:
                 publisher.undeclare()

@@ -6,6 +6,7 @@ baseline, so the chain does not depend on a trained policy.
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import subprocess
@@ -22,6 +23,8 @@ from planning_fixtures import arm, planning  # noqa: F401 - fixtures
 
 from services.trajectory_planning.planner import TrajectoryPlanner
 from shared import codec
+from shared.cli import build_parser
+from shared.cli import reach as reach_cli
 from shared.messages import GoalStatus, JointCommand, JointWaypoints
 from shared.robots.jaco2 import JACO2_JOINTS, Jaco2Kinematics
 
@@ -243,3 +246,38 @@ def test_a_goal_whose_mimic_reach_is_killed_is_cancelled_and_one_put_without_a_c
         assert _until(statuses, "nobody1", ("succeeded", "failed"))[-1].state == "succeeded"
     finally:
         statuses.close()
+
+
+def _reach_args(router: str, *args: str) -> argparse.Namespace:
+    return build_parser("reach").parse_args(["reach", *args, "--router", router, "--root", ROOT_KEY])
+
+
+def _interrupted_while_closing(monkeypatch) -> None:
+    """A (second) Ctrl-C while mimic reach closes its subscriptions, after it printed the outcome."""
+    close = reach_cli._Follower.close
+
+    def close_then_interrupt(self) -> None:
+        close(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reach_cli._Follower, "close", close_then_interrupt)
+
+
+def test_a_ctrl_c_while_mimic_reach_closes_keeps_its_outcome(router, inference, arm, bus, monkeypatch, capsys):
+    """It printed 'interrupted; no goal was sent' after a goal had been sent (and cancelled), and lost the exit code."""
+    _interrupted_while_closing(monkeypatch)
+    assert reach_cli.run(_reach_args(router, "0.35", "0.40", "0.30", "--goal-id", "close1", "--timeout", "1.5")) == 3
+    out = capsys.readouterr().out
+    assert "no final status within 1.5 s; goal close1 cancelled" in out
+    assert "interrupted" not in out and "no goal was sent" not in out
+
+    def first_ctrl_c(*_args):
+        time.sleep(0.5)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reach_cli, "_follow", first_ctrl_c)
+    assert reach_cli.run(_reach_args(router, "0.35", "0.40", "0.30", "--goal-id", "close2")) == 130
+    out = capsys.readouterr().out
+    [line] = [x for x in out.splitlines() if "interrupted" in x]
+    assert "goal close2" in line and "cancel" in line
+    assert "no goal was sent" not in out
