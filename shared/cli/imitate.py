@@ -29,7 +29,7 @@ import zenoh  # noqa: E402
 
 from shared import codec  # noqa: E402
 from shared.cli.busclient import open_client, request  # noqa: E402
-from shared.cli.replay import add_noise_arguments, check_options, noise_options  # noqa: E402
+from shared.cli.replay import add_noise_arguments, check_options, noise_options, noise_seed  # noqa: E402
 from shared.errors import DecodeError, MimicError  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.launcher import Supervisor  # noqa: E402
@@ -178,7 +178,7 @@ def clip_folders(clips: list[str]) -> list[str]:
 
 
 def replay_body(args: argparse.Namespace, clip: str) -> dict:
-    body: dict = {"path": clip_path(clip), "seed": args.seed,
+    body: dict = {"path": clip_path(clip), "seed": noise_seed(args),
                   "timing": {"speed": args.speed, "start_s": args.start, "stop_s": args.stop, "loop": args.passes > 1}}
     if (noise := noise_options(args)) is not None:
         body["noise"] = noise
@@ -203,7 +203,8 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     started = request(session, keys, "capture-replay", "replay", body, timeout_s=60.0)
     print(f"{clip}: {started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz", flush=True)
     window = min(args.stop if args.stop is not None else np.inf, started["duration_s"]) - args.start
-    period = (window + 1.0 / started["rate_hz"]) / args.speed  # one pass [s, wall]
+    frame_s = 1.0 / started["rate_hz"] if started["rate_hz"] > 0 else 0.0  # a one-frame recording has no rate
+    period = (window + frame_s) / args.speed  # one pass [s, wall]
     begun = time.monotonic()
     deadline = begun + args.passes * period + 60.0
     state, stopping = None, args.passes > 1
@@ -244,11 +245,28 @@ def _line(name: str, s: dict) -> str:
             f"(false {_or_dash(s.get('false_mode_switches'))}), capture->command p50/p99 {f(lat['p50'])}/{f(lat['p99'])} ms")
 
 
+def _option_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with imitate's own options (the replay's are capture-replay's: check_options), or None."""
+    if args.passes < 1:
+        return f"--passes must be >= 1, got {args.passes}"
+    for flag, value in (("--settle-s", args.settle_s), ("--tail-s", args.tail_s)):
+        if not value >= 0:
+            return f"{flag} must be >= 0 [s], got {value:g}"
+    if args.video_frames < 1:
+        return f"--video-frames must be >= 1, got {args.video_frames}"
+    if not args.startup_timeout > 0:
+        return f"--startup-timeout must be > 0 [s], got {args.startup_timeout:g}"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     keys = Keys(args.root)
     out = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}{'-bypass' if args.bypass else ''}")
     supervisor = None
     router = args.router
+    if (problem := _option_problem(args)) is not None:
+        print(f"mimic imitate: invalid option: {problem}")
+        return 2
     for clip in args.clips:  # refused here, before a private stack is started for nothing
         problem = check_options(replay_body(args, clip))
         if problem is not None:

@@ -40,21 +40,26 @@ def add_noise_arguments(p: argparse.ArgumentParser, old_names: bool = False) -> 
         names = [f"--noise-{flag}", f"--{flag}"] if old_names else [f"--noise-{flag}"]
         p.add_argument(*names, dest=f"noise_{field}", type=float, default=None,
                        help=f"noise: {what} (default {NoiseSettings.model_fields[field].default})")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--seed", type=int, default=None, help="noise seed (default 0; given, it switches the noise on)")
 
 
 def noise_options(args: argparse.Namespace) -> dict | None:
     """The replay request's ``noise`` (the values given; capture-replay's defaults fill the rest), or
-    None when the noise model is off: --noise, or any noise value, switches it on."""
+    None when the noise model is off: --noise, any noise value or a --seed switches it on."""
     given = {k: v for k in NOISE_OPTIONS if (v := getattr(args, f"noise_{k}")) is not None}
-    return given if args.noise or given else None
+    return given if args.noise or given or args.seed is not None else None
+
+
+def noise_seed(args: argparse.Namespace) -> int:
+    """The replay request's ``seed`` (0 unless given)."""
+    return 0 if args.seed is None else args.seed
 
 
 def options(args: argparse.Namespace) -> dict:
     path = args.file
     if Path(path).exists():
         path = str(Path(path).resolve())
-    body: dict = {"path": path, "timing": {"speed": args.speed, "loop": args.loop, "start_s": args.start, "stop_s": args.stop}, "seed": args.seed, "body": args.body}
+    body: dict = {"path": path, "timing": {"speed": args.speed, "loop": args.loop, "start_s": args.start, "stop_s": args.stop}, "seed": noise_seed(args), "body": args.body}
     if (noise := noise_options(args)) is not None:
         body["noise"] = noise
     return body

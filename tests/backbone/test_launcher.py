@@ -238,11 +238,16 @@ def test_replay_and_imitate_refuse_invalid_options_before_any_bus_traffic():
     for argv, says in ((["replay", "deepmimic:walk", "--speed", "0"], "timing.speed"),
                        (["replay", "deepmimic:walk", "--jitter-m", "-1"], "jitter_m"),
                        (["imitate", "walk", "--start", "3", "--stop", "1"], "stop_s"),
-                       (["imitate", "walk", "--noise-leap-rate", "2"], "leap_rate")):
+                       (["imitate", "walk", "--noise-leap-rate", "2"], "leap_rate"),
+                       # imitate's own: a traceback (--settle-s -1) or, after the whole clip ran, a lost report
+                       (["imitate", "walk", "--settle-s", "-1"], "--settle-s"),
+                       (["imitate", "walk", "--tail-s", "-5"], "--tail-s"),
+                       (["imitate", "walk", "--video-frames", "0", "--no-video"], "--video-frames"),
+                       (["imitate", "walk", "--passes", "0"], "--passes")):
         done = subprocess.run([sys.executable, "-m", "shared.cli", *argv, "--router", endpoint], cwd=ROOT,
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 2, (argv, done.stdout, done.stderr)
-        assert "invalid options" in done.stdout and says in done.stdout and "Traceback" not in done.stderr, done.stdout
+        assert "invalid option" in done.stdout and says in done.stdout and "Traceback" not in done.stderr, done.stdout
         assert "started a private stack" not in done.stdout
 
 
@@ -260,6 +265,20 @@ def test_a_noise_value_given_to_mimic_replay_switches_the_noise_on_as_in_imitate
 
     sent = ReplayOptions.model_validate(options(parse(["replay", "deepmimic:walk", "--noise-leap-rate", "0.01"])))
     assert sent.noise is not None and (sent.noise.leap_rate, sent.noise.jitter_m) == (0.01, 0.006)
+
+
+def test_a_seed_alone_switches_the_noise_on_in_replay_and_imitate():
+    """The README's "--noise, or set ... --seed": `mimic imitate walk --seed 3` replayed the clip clean."""
+    from shared.cli import build_parser
+    from shared.cli.imitate import replay_body
+    from shared.cli.replay import options
+
+    parse = build_parser().parse_args
+    replay, imitate = options(parse(["replay", "walk", "--seed", "3"])), replay_body(parse(["imitate", "walk", "--seed", "3"]), "walk")
+    assert replay["noise"] == {} and replay["seed"] == 3
+    assert imitate["noise"] == {} and imitate["seed"] == 3
+    plain = replay_body(parse(["imitate", "walk"]), "walk")
+    assert "noise" not in plain and plain["seed"] == 0
 
 
 def test_ctrl_c_while_a_command_loads_ends_it_quietly_and_leaves_the_callers_handlers(monkeypatch):
