@@ -345,6 +345,11 @@ class Node:
             except MimicError as exc:
                 self.reject(key, str(exc))
                 json_reply(query, {"ok": False, "error": str(exc)}, key)
+            except Exception as exc:  # noqa: BLE001 - a fault of the handler: the caller gets an answer, not a timeout
+                log.exception("%s: request %s failed", self.contract.name, verb)
+                what = f"internal error in {verb}: {type(exc).__name__}: {exc}"
+                self.error(what)
+                json_reply(query, {"ok": False, "error": what}, key)
             finally:
                 # the query's final reply goes out when it is dropped; an exception handed over from
                 # another thread (simulation's jobs) keeps this frame, and so the query, in a reference

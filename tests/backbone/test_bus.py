@@ -183,6 +183,25 @@ def test_a_refusal_ends_the_query_even_while_its_exception_lives_on(router, sess
         s.close()
 
 
+def test_a_request_handler_that_fails_unexpectedly_is_answered_and_reported(router, session):
+    """A reader's UnicodeDecodeError inside capture-replay's replay request went to zenoh's log; the
+    caller heard nothing and was told, at its timeout, that the stack was not running."""
+    def broken(body):
+        raise ValueError("a bug")
+
+    s, node = _node(router)
+    try:
+        node.request("echo", broken)
+        time.sleep(0.2)
+        [reply] = [json.loads(r.ok.payload.to_bytes()) for r in session.get("mimic/service/probe/echo", payload=b"{}", timeout=10)]
+        assert reply == {"ok": False, "error": "internal error in echo: ValueError: a bug"}
+        health = node.health()
+        assert health.last_error == reply["error"] and health.status == "degraded"
+    finally:
+        node.close()
+        s.close()
+
+
 def test_two_stacks_on_one_router_do_not_hear_each_other(router, session):
     s1, a = _node(router, root="laba")
     s2, b = _node(router, root="labb")

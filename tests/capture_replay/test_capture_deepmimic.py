@@ -204,3 +204,13 @@ def test_a_cyclic_clip_walked_three_cycles_on_keeps_walking_without_a_jump(clips
 def test_cycles_of_a_clip_that_is_no_cycle_or_a_bad_option_are_refused(name, what):
     with pytest.raises(RecordingError, match=what):
         read_recording(name)
+
+
+def test_a_binary_file_named_like_a_clip_is_refused_naming_the_byte(tmp_path):
+    """It raised UnicodeDecodeError inside capture-replay's request, which then never answered."""
+    for name in ("x.txt", "x.json"):
+        path = tmp_path / name
+        path.write_bytes(b"\x89\xff\xfe binary")
+        with pytest.raises(RecordingError) as err:
+            read_recording(path)
+        assert err.value.path == str(path) and err.value.where == "byte 0" and "not UTF-8" in err.value.what

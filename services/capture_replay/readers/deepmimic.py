@@ -91,7 +91,9 @@ def deepmimic_clip(name: str) -> Path:
 
 def _load_frames(path: Path) -> tuple[np.ndarray, str]:
     try:
-        clip = json.loads(path.read_text())
+        clip = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise RecordingError(path, f"byte {exc.start}", "not UTF-8 text (a DeepMimic clip is JSON text)") from None
     except json.JSONDecodeError as exc:
         raise RecordingError(path, f"line {exc.lineno}", f"not JSON: {exc.msg}") from None
     if not isinstance(clip, dict) or not isinstance(clip.get("Frames"), list) or not clip["Frames"]:
