@@ -2,7 +2,7 @@
 
     MUJOCO_GL=osmesa .venv/bin/python scripts/bench_imitation_inprocess.py [--clips walk kick punch dance_a]
         [--passes 3] [--seed 0] [--solver osqp] [--no-bypass] [--tilt on|off|both] [--upper-frame-blend B]
-        [--heading-window-s W] [--json out.json]
+        [--heading-window-s W] [--speed S] [--json out.json]
 
 Clips are DeepMimic names, ``walk:cycles=4`` included (capture_replay.readers.deepmimic, Cycles).
 Walk commands reach the controller as balance-control passes them: cut to the planner's limits
@@ -20,7 +20,9 @@ model's default drop-outs), replayed ``--passes`` times back to back (the mapper
 pass, as the mapping service does when frame indices restart), mapped frame by frame with the
 recording's FSR contacts, and balanced every 10 ms; the robot stands ``--settle-s`` before the
 clip and the run goes on ``--tail-s`` after it. The bypass baseline sends the mapped targets to
-the simulator directly.
+the simulator directly. ``--speed S`` replays the clip as ``mimic replay --speed S`` does: its
+frames come 1/S as far apart (0.5: the person moves at half speed; the mapper's 1 s locomotion loop
+then sees half the travel).
 
 Per capture frame the robot's answer is its state just before the next frame (the evaluation's
 alignment rule): WBF/LLF (services/evaluation/similarity.py) of the noised skeleton against
@@ -398,9 +400,9 @@ def _settings(solver: str, items: list[str]) -> BalanceSettings:
     for item in items:
         key, value = item.split("=", 1)
         try:
-            parsed: float | str = float(value)
+            parsed: float | str | None = float(value)
         except ValueError:
-            parsed = value  # a string setting (walk_stop=off)
+            parsed = None if value == "none" else value  # a string setting (walk_stop=off), none: off (ankle_torque_share=none)
         settings = _replace(settings, key.split("."), parsed)
     return BalanceSettings(**{f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)})
 
@@ -422,15 +424,22 @@ def main() -> int:
                              "torso (0) to the upper torso (1, GA-LVVJ)")
     parser.add_argument("--heading-window-s", type=float, default=0.0,
                         help="motion-mapping's heading_window_s: a loop start's heading is the mean hip line over this long (0: seed 2)")
+    parser.add_argument("--speed", type=float, default=1.0,
+                        help="replay speed factor, as mimic replay --speed: the clip's frames come 1/speed as far "
+                             "apart (0.5: the person moves at half speed)")
     parser.add_argument("--json", default=None, help="write the summaries here")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                        help="override BalanceSettings fields (floats, or strings: walk_stop=off), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
+                        help="override BalanceSettings fields (floats, strings: walk_stop=off, none: ankle_torque_share=none), e.g. target_gain=0.3, gait.single_s=0.5, gait.footsteps.max_step_x_m=0.08, qp.leg_velocity_scale=0.7")
     args = parser.parse_args()
+    if not args.speed > 0:
+        parser.error(f"--speed must be > 0, got {args.speed:g}")
     settings = _settings(args.solver, args.set)
     noise = NoiseSettings(jitter_m=0.006, leap_rate=0.005)
     report = {}
     for clip in args.clips:
         seq = read_recording(f"deepmimic:{clip}")
+        if args.speed != 1.0:
+            seq = dataclasses.replace(seq, times=seq.times / args.speed)
         noisy = apply_noise(seq, noise, seed=args.seed)
         mapping = MapperSettings(upper_frame_blend=args.upper_frame_blend,
                                  mode=ModeSwitchSettings(locomotion=LocomotionSettings(heading_window_s=args.heading_window_s)))

@@ -18,7 +18,7 @@ from services.balance_control.footsteps import (
 from services.balance_control.gait import Gait, GaitSettings, preview_model
 from services.balance_control.preview import closed_loop
 from services.balance_control.qp import Equality, Inequality, Problem, QpSettings, Task, WholeBodyQp, relax, rotation_error
-from services.balance_control.support import SIDES, Feet, FootPose, Mode, parse_mode
+from services.balance_control.support import SIDES, Feet, FootPose, Mode, Polygon, parse_mode
 from services.balance_control.transitions import (
     Phase, Snapshot, SupportMachine, TickPlan, TransitionSettings, flat, mode_from_contacts,
 )
@@ -27,6 +27,9 @@ from shared.robots.nao import ACTUATED_JOINTS, NAO_JOINTS, joint_vector, load_mo
 
 POLYGON_ROWS = 8
 """CoM-polygon inequality rows per period (a hull of two soles has at most 8 edges)."""
+
+ANKLE_GOAL_SHARE = 0.8
+"""The one-foot CoM goal stays this far within the ankle's reach (BalanceSettings.ankle_torque_share)."""
 
 LEG_JOINTS = tuple(n for n in NAO_JOINTS if any(k in n for k in ("Hip", "Knee", "Ankle")))
 WALK_STOPS = ("off", "single", "mode")
@@ -163,6 +166,21 @@ class BalanceSettings:
     feet's start stance (turned -0.0079 rad: the stand pose). A 1 m walk: 0.945 m open loop, within 3.1 mm with the end correction
     (a 2-step walk, ~3 s more). walk_correction_max: a shortfall beyond ±(dx, dy [m], dtheta [rad])
     is not one (a slip, a push) and is left alone.
+    ankle_torque_share: on one foot, the CoM is also kept within the reach of the stance ankle's
+    servos: its ground point at most share x tau_max / (m g) from the ankle along the foot's x (the
+    pitch servo's torque limit) and y (roll), the static load one servo carries alone. The sole
+    reaches 105 mm ahead of the ankle, but the ankle pitch servo's 3.0 N·m holds the 5.3 kg robot's
+    CoM only 58 mm ahead (roll: 3.3 N·m, 64 mm); share 0.3: 17 mm and 19 mm (the sole's centre, the
+    transitions' CoM goal, is 25 mm ahead: the CoM then stands at the bound). Without it, following
+    deepmimic walk at 0.25-0.4 speed (the person stands 1-2.4 s on one leg while the free leg
+    reaches forward) the QP put its model CoM up to 40 mm ahead of the ankle, inside the sole; the
+    physical ankle pitch sagged and rocked under the load, the measured CoM ran past 58 mm, the servo
+    saturated and the robot fell forward in 9 of 9 runs (speeds 0.25, 0.3, 0.4, noise seeds 0-2;
+    scripts/bench_imitation_inprocess.py --clips walk --speed S --seed N). Now 2 of 9 (0.3 speed,
+    seeds 0 and 2); share 0.6 fell in 7 of 9, 0.4 in 3. At speed 1 (seed 0, 0 falls either way)
+    the double-support WBF of punch drops .882 -> .873, the other clips' judged figures are within
+    .002, and the least physical CoM margin rises (walk 1.1 -> 22.3 mm, punch 5.6 -> 26.1). None:
+    the sole alone (and the transitions' CoM goal the sole's centre).
     """
 
     dt_s: float = 0.01
@@ -201,6 +219,7 @@ class BalanceSettings:
     walk_end_correction: bool = True
     walk_correction_min: tuple[float, float, float] = (0.01, 0.01, 0.03)
     walk_correction_max: tuple[float, float, float] = (0.15, 0.1, 0.3)
+    ankle_torque_share: float | None = 0.3
     qp: QpSettings = field(default_factory=QpSettings)
     transitions: TransitionSettings = field(default_factory=TransitionSettings)
     gait: GaitSettings = field(default_factory=GaitSettings)
@@ -232,6 +251,8 @@ class BalanceSettings:
             limits = getattr(self, name)
             if len(limits) != 3 or not all(v >= 0 for v in limits):
                 raise ModelError(f"BalanceSettings: {name} must be three limits >= 0 (dx, dy [m], dtheta [rad]), got {limits!r}")
+        if self.ankle_torque_share is not None and not 0 < self.ankle_torque_share <= 1:
+            raise ModelError(f"BalanceSettings: ankle_torque_share must lie in (0, 1] or be None, got {self.ankle_torque_share}")
         if not (self.polygon_slack_linear > 0 and self.polygon_slack_quadratic > 0):
             raise ModelError("BalanceSettings: polygon_slack_linear and polygon_slack_quadratic must be > 0")
 
@@ -302,6 +323,7 @@ class BalanceController:
         act_ids = [self.model.actuator(n).id for n in ACTUATED_JOINTS]
         self._kp = self.model.actuator_gainprm[act_ids, 0].copy()
         self._ctrl_lo, self._ctrl_hi = self.model.actuator_ctrlrange[act_ids].T.copy()
+        self._ankle_reach = self._ankle_reaches()
         self._lhyp, self._rhyp = NAO_JOINTS.index("LHipYawPitch"), NAO_JOINTS.index("RHipYawPitch")
         self.gait: Gait | None = None
         self._k = 0
@@ -494,7 +516,8 @@ class BalanceController:
             self._k += 1
         else:
             snap = Snapshot(qp.com(), {s: self.feet.pose(d, s) for s in SIDES}, self._polygon,
-                            self._measured_heights(measured) if self.machine.phase == Phase.LOWER else None)
+                            self._measured_heights(measured) if self.machine.phase == Phase.LOWER else None,
+                            self._one_foot_centre)
             plan = self.machine.update(requested, snap)
         self._fix_feet(plan)
         self._leg_blend = min(1.0, self._leg_blend + self.settings.dt_s / self.settings.leg_blend_s) \
@@ -563,6 +586,51 @@ class BalanceController:
         if poly is None:
             poly = self._polygons[key] = self.feet.polygon(self.qp.data, key)
         return poly
+
+    def _ankle_reaches(self) -> dict[str, tuple[float, float]] | None:
+        """Per foot, how far (x, y) [m] from the ankle the static CoM may stand on that foot alone
+        (BalanceSettings.ankle_torque_share of the ankle servos' torque limits over m g); None when
+        off or the model's ankle actuators have no torque limit."""
+        share = self.settings.ankle_torque_share
+        if share is None:
+            return None
+        weight = float(self.model.body_mass.sum()) * float(np.linalg.norm(self.model.opt.gravity))
+        reaches = {}
+        for side in SIDES:
+            taus = []
+            for axis in ("AnklePitch", "AnkleRoll"):
+                a = self.model.actuator(f"{side[0].upper()}{axis}")
+                if not a.forcelimited[0]:
+                    return None
+                taus.append(float(min(-a.forcerange[0], a.forcerange[1])))
+            reaches[side] = (share * taus[0] / weight, share * taus[1] / weight)
+        return reaches
+
+    def _one_foot_polygon(self, poly: Polygon, side: str) -> Polygon:
+        """``poly`` cut to the stance ankle's reach (BalanceSettings.ankle_torque_share): four more
+        half-planes along the foot's x and y about its ankle, in the QP model's pre-solve state."""
+        if self._ankle_reach is None:
+            return poly
+        foot = self.feet.pose(self.qp.data, side)
+        fx = flat(foot.rotation)[:2, 0]
+        fx = fx / np.linalg.norm(fx)
+        fy = np.array([-fx[1], fx[0]])
+        rx, ry = self._ankle_reach[side]
+        normals = np.array([fx, -fx, fy, -fy])
+        offsets = normals @ foot.position[:2] + np.array([rx, rx, ry, ry])
+        return Polygon(poly.vertices, np.vstack([poly.normals, normals]), np.concatenate([poly.offsets, offsets]))
+
+    def _one_foot_centre(self, side: str) -> np.ndarray:
+        """Where the transitions send the CoM over one sole: its centre, brought within
+        ANKLE_GOAL_SHARE of the stance ankle's reach (the sole's centre is 25 mm ahead of the ankle,
+        beyond share 0.3's 17 mm: a CoM sent there met the bound as the foot lifted, a jerk)."""
+        centre = self._polygon((side,)).centroid()
+        if self._ankle_reach is None:
+            return centre
+        foot = self.feet.pose(self.qp.data, side)
+        rot = flat(foot.rotation)[:2, :2]
+        reach = ANKLE_GOAL_SHARE * np.array(self._ankle_reach[side])
+        return foot.position[:2] + rot @ np.clip(rot.T @ (centre - foot.position[:2]), -reach, reach)
 
     def _droop(self, support: tuple[str, ...]) -> np.ndarray:
         """Setpoint offsets tau / kp [rad] that make the servos hold Theta_S under the static gravity
@@ -804,6 +872,8 @@ class BalanceController:
         G, h = np.zeros((POLYGON_ROWS, qp.nv)), np.full(POLYGON_ROWS, 1e3)
         if plan.polygon is not None:
             poly = self._polygon(plan.polygon).shrunk(plan.margin_m)
+            if len(plan.polygon) == 1:
+                poly = self._one_foot_polygon(poly, plan.polygon[0])
             com = qp.com()
             rows = np.arange(POLYGON_ROWS) % len(poly.offsets)
             dist = poly.offsets[rows] - poly.normals[rows] @ com[:2]

@@ -93,6 +93,14 @@ class Snapshot(NamedTuple):
     feet: dict[str, FootPose]
     polygon: Callable[[tuple[str, ...]], Polygon]
     measured_height: dict[str, float] | None = None
+    one_foot_centre: Callable[[str], np.ndarray] | None = None
+
+    def centre(self, side: str) -> np.ndarray:
+        """Where the CoM goes over one sole [m, ground xy]: ``one_foot_centre`` (the controller's,
+        within the stance ankle's torque reach) or the sole's centre."""
+        if self.one_foot_centre is not None:
+            return self.one_foot_centre(side)
+        return self.polygon((side,)).centroid()
 
 
 @dataclass(frozen=True)
@@ -198,7 +206,7 @@ class SupportMachine:
 
     def _start_shift(self, snap: Snapshot, side: str) -> None:
         start = np.asarray(snap.com[:2], dtype=float).copy()
-        goal = snap.polygon((side,)).centroid()
+        goal = snap.centre(side)
         self._shift, self._shift_t = (start, goal, self.shift_duration(float(np.linalg.norm(goal - start)))), 0.0
 
     def _shift_path(self) -> tuple[np.ndarray, np.ndarray]:
@@ -261,14 +269,14 @@ class SupportMachine:
                                     com_target=pos, com_velocity=vel)
                 # a weak pull of the CoM to the foot's centre keeps a margin against servo compliance
                 return TickPlan(Phase.SINGLE, single, single, s.margin_single_m, clearance=free,
-                                com_target=snap.polygon(single).centroid(), com_weight=s.single_com_weight)
+                                com_target=snap.centre(side), com_weight=s.single_com_weight)
             self.phase = Phase.FLATTEN
         stance = snap.feet[side]
         sign = 1.0 if free == "left" else -1.0
         land = stance.position + stance.rotation[:, 1] * sign * s.stance_width_m
         rot = flat(stance.rotation)
         foot = snap.feet[free]
-        hold = snap.polygon(single).centroid()  # the CoM stays over the stance sole while the foot is placed
+        hold = snap.centre(side)  # the CoM stays over the stance sole while the foot is placed
         if self.phase == Phase.FLATTEN:
             high = self._ground_z + max(s.lift_height_m, foot.position[2] - self._ground_z)
             goal = np.array([land[0], land[1], high])

@@ -229,10 +229,14 @@ def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a
     def mode(t: float) -> str:
         return "right" if t >= t0 and (not t_single or t - t_single[0] < hold_s) else "double"
 
-    def until(p: Period) -> bool:
+    t_double: list[float] = []
+
+    def until(p: Period) -> bool:  # 0.5 s after the foot is down again: its contact loads as the CoM comes back
         if not t_single and p.out.diagnostics.phase == "single":
             t_single.append(p.t)
-        return bool(t_single) and p.out.diagnostics.phase == "double"
+        if t_single and not t_double and p.out.diagnostics.phase == "double":
+            t_double.append(p.t)
+        return bool(t_double) and p.t - t_double[0] >= 0.5
 
     periods, _, _ = run(5.0, mode=mode, until=until)
     assert not any(p.snap.fallen for p in periods), f"fell at t = {periods[-1].t:.2f} s"
@@ -241,8 +245,8 @@ def test_single_support_is_reached_within_0_9_s_of_a_sustained_mode_change_and_a
     inside = [signed_distance_inside(p.snap.support_polygon_world, p.snap.com_world) for p in held]
     assert min(inside) > 0.003, f"physical CoM {min(inside):.4f} m inside the stance foot"
     assert all(p.snap.contact_right and not p.snap.contact_left for p in held)
-    assert periods[-1].out.diagnostics.phase == "double" and periods[-1].t - (t_single[0] + hold_s) <= 1.5
-    assert periods[-1].snap.contact_left and periods[-1].snap.contact_right
+    assert periods[-1].out.diagnostics.phase == "double" and t_double[0] - (t_single[0] + hold_s) <= 1.5
+    assert all(p.snap.contact_left and p.snap.contact_right for p in periods[-10:])
 
     short, _, _ = run(2.0, mode=lambda t: "left" if t0 <= t < t0 + 0.25 else "double")
     assert not any(p.snap.fallen for p in short)

@@ -307,3 +307,35 @@ def test_support_polygon_is_the_convex_hull_as_qhull_gives_it_and_refuses_a_dege
         assert np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) > 0, "counter-clockwise"
     with pytest.raises(ModelError, match="spans no area"):
         polygon_from_points(np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0.1, 0.0]]))
+
+
+def _one_leg_lean(settings: BalanceSettings, periods: int = 600) -> tuple[BalanceController, float, float]:
+    """Stand on the right leg, then a target that leans the robot forward (stance ankle pitched back,
+    hips bent, arms ahead); the QP model CoM's ground point relative to the stance ankle (the right
+    sole site) along the foot's x and y [m] at the end."""
+    ctrl = BalanceController(settings)
+    st = stand_pose()
+    for _ in range(250):
+        ctrl.step(st, "right")
+    assert ctrl.machine.phase.value == "single"
+    lean = {**st, "RAnklePitch": st["RAnklePitch"] - 0.5, "RHipPitch": st["RHipPitch"] - 0.5,
+            "LShoulderPitch": -1.0, "RShoulderPitch": -1.0}
+    for _ in range(periods):
+        ctrl.step(lean, "right")
+    foot = ctrl.feet.pose(ctrl.qp.data, "right")
+    rel = foot.rotation.T @ (ctrl.qp.com() - foot.position)
+    return ctrl, float(rel[0]), float(rel[1])
+
+
+def test_on_one_leg_the_com_stays_within_the_stance_ankles_torque_reach():
+    """The sole reaches 105 mm ahead of the ankle, the ankle pitch servo holds the robot's weight only
+    ~58 mm ahead: leaning forward on one leg, the model CoM stops at ankle_torque_share of that."""
+    ctrl, ahead, side = _one_leg_lean(BalanceSettings())
+    reach_x, reach_y = ctrl._ankle_reach["right"]
+    share = ctrl.settings.ankle_torque_share
+    tau = ctrl.model.actuator("RAnklePitch").forcerange[1]
+    assert reach_x == pytest.approx(share * tau / (ctrl.model.body_mass.sum() * 9.81), rel=1e-3)
+    assert 0.8 * reach_x < ahead <= reach_x + 0.001  # pressed against the bound, not past it
+    assert abs(side) <= reach_y + 0.001
+    _, unbounded, _ = _one_leg_lean(BalanceSettings(ankle_torque_share=None))
+    assert unbounded > reach_x + 0.01  # the sole alone lets it go on forward
