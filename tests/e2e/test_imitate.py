@@ -88,6 +88,7 @@ def test_a_clip_without_foot_contacts_shows_no_false_switch_count(tmp_path) -> N
          "false_mode_switches": None, "latency_ms": {"capture_to_command": {"p50": 4.0, "p99": 7.5}}}
     assert "switches 2 (false –)" in _line("kick", s)
     _write_batch(tmp_path, {"kick": s, "walk": {**s, "false_mode_switches": 0}},
-                 argparse.Namespace(bypass=False, noise=False, noise_jitter_m=None, noise_leap_rate=None, noise_dropout_rate=None))
+                 argparse.Namespace(bypass=False, noise=False, noise_jitter_m=None, noise_leap_rate=None, noise_dropout_rate=None,
+                                    seed=None))
     md = (tmp_path / "batch.md").read_text()
     assert "| kick | 0 | 0.900 | – | 0.950 | – | 2 (–) | 7.50 |" in md and "| 2 (0) |" in md and "None" not in md
