@@ -88,9 +88,11 @@ def human_angles(i: int) -> np.ndarray:
     return q
 
 
-def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity: bool = True) -> Truth:
+def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity: bool = True,
+              restart_at: int | None = None) -> Truth:
     """Write the scripted run to ``path``; human_contacts "scripted" (left foot up 105-197), "always_down" or
-    "none" (a recording without FSR contacts: no capture/contacts topic)."""
+    "none" (a recording without FSR contacts: no capture/contacts topic). restart_at: frame indices count
+    from 0 again at this frame (a looped replay's second pass), everything else as scripted."""
     truth = Truth()
     clip = read_recording("deepmimic:walk")
     kin = NaoKinematics()
@@ -115,26 +117,27 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
             seq_state += 1
         for i in range(N):
             origin = T0 + i / RATE_HZ
+            fi = i if restart_at is None or i < restart_at else i - restart_at  # the frame index messages carry
             pts = clip.positions[i % len(clip.positions)]
             w.write("capture/skeleton", SkeletonFrame(
-                header=_header(SkeletonFrame.SCHEMA, i, origin, origin, "capture-replay/0"), body_id=1, frame_index=i,
+                header=_header(SkeletonFrame.SCHEMA, i, origin, origin, "capture-replay/0"), body_id=1, frame_index=fi,
                 positions_camera=tuple(pts.ravel().tolist()), tracking=("tracked",) * 25))
             lifted = human_contacts == "scripted" and 105 <= i < 198
             if human_contacts != "none":
                 w.write("capture/contacts", FootContacts(
-                    header=_header(FootContacts.SCHEMA, i, origin, origin, "capture-replay/0"), frame_index=i,
+                    header=_header(FootContacts.SCHEMA, i, origin, origin, "capture-replay/0"), frame_index=fi,
                     left=not lifted, right=True))
             mode = scripted_mode(i)
             previous = scripted_mode(i - 1) if i else "double"
             if i == 0 or mode != previous or i % 30 == 0:
                 w.write("nao/mode", SupportMode(
-                    header=_header(SupportMode.SCHEMA, mode_seq, origin + 0.003, origin, "motion-mapping/0"), frame_index=i,
+                    header=_header(SupportMode.SCHEMA, mode_seq, origin + 0.003, origin, "motion-mapping/0"), frame_index=fi,
                     mode=mode, previous=previous, changed=mode != previous, reason=f"scripted {mode}"))
                 mode_seq += 1
             if i == 240:
                 w.write("nao/walk", LocomotionCommand(
                     header=_header(LocomotionCommand.SCHEMA, walk_seq, origin + 0.003, origin, "motion-mapping/0"),
-                    frame_index=i, dx_m=0.3, dy_m=0.0, dtheta_rad=0.0))
+                    frame_index=fi, dx_m=0.3, dy_m=0.0, dtheta_rad=0.0))
                 walk_seq += 1
             q_h = human_angles(i)
             q_r = q_h + OFFSET
@@ -150,7 +153,7 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
             if 30 <= i < 40:  # motion-mapping holds the legs: the person is down (no mode switch)
                 held = (f"legs: {JointTargets.LEGS_DOWN}: pelvis at 20% of the leg length above the feet (< 60%)",)
             w.write("nao/targets", JointTargets(
-                header=_header(JointTargets.SCHEMA, i, origin + lat, origin, "motion-mapping/0"), frame_index=i,
+                header=_header(JointTargets.SCHEMA, i, origin + lat, origin, "motion-mapping/0"), frame_index=fi,
                 names=NAO_JOINTS, positions=tuple(q_h.tolist()), held_chains=held))
             for key in ("command", "command_repeat"):
                 w.write("nao/command", JointCommand(
@@ -181,12 +184,12 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
             truth.wbf[i], truth.llf[i], truth.wbf_links[i] = wbf, llf, links
             w.write("nao/similarity", SimilarityReport(
                 header=_header(SimilarityReport.SCHEMA, seq_sim, origin + LAT["similarity"], origin, "evaluation/0"),
-                frame_index=i, against="state", mode=mode, wbf=wbf, llf=llf,
+                frame_index=fi, against="state", mode=mode, wbf=wbf, llf=llf,
                 wbf_links=dict(zip(LINKS, links.tolist())), llf_links=dict(zip(LINKS, [llf] * 10))))
             seq_sim += 1
             if i % 2 == 0:
                 w.write("nao/similarity", SimilarityReport(
                     header=_header(SimilarityReport.SCHEMA, seq_sim, origin + LAT["similarity"], origin, "evaluation/0"),
-                    frame_index=i, against="targets", mode=mode, wbf=0.99, llf=0.995))
+                    frame_index=fi, against="targets", mode=mode, wbf=0.99, llf=0.995))
                 seq_sim += 1
     return truth

@@ -244,3 +244,20 @@ def test_a_rebuild_in_the_run_folder_keeps_what_the_run_added_from_the_services_
     assert json.loads((out / "summary.json").read_text())["mapping"] == {"method": "ga_lvvj"}
     elsewhere = write_report(tmp_path / "run.mcap", tmp_path / "other").summary
     assert not set(added) & set(elsewhere)
+
+
+def test_a_log_whose_frame_indices_restart_is_judged_whole(run, tmp_path):
+    """A looped replay's second pass (mimic imitate --passes 2) numbers its frames from 0 again; the
+    report kept the first message of each frame index, so it judged the first pass alone while the
+    falls, switches and CoM margin counted every pass. Frames 150-299 of the scripted run restart at 0."""
+    _, plain, plain_out = run
+    truth = synth.synth_run(tmp_path / "run.mcap", restart_at=150)
+    report = write_report(tmp_path / "run.mcap", tmp_path / "out")
+    s, p = report.summary, plain.summary
+    assert s["frames"] == p["frames"] == synth.N - len(synth.DROPPED)
+    assert [int(r["frame_index"]) for r in _rows(tmp_path / "out" / "similarity.csv")] == truth.frames  # pass 2: 150 + its index
+    for phase in ("D", "S", "W"):
+        assert s["similarity"][phase] == pytest.approx(p["similarity"][phase])
+    assert _rows(tmp_path / "out" / "modes.csv") == _rows(plain_out / "modes.csv")
+    assert (s["falls"], s["mode_switches"]) == (p["falls"], p["mode_switches"])
+    assert _rows(tmp_path / "out" / "falls.csv") == _rows(plain_out / "falls.csv")

@@ -206,4 +206,33 @@ def load_run(path: str | Path) -> RunLog:
     if not buckets:
         raise RecordingError(path, "file", f"no message on any run topic ({', '.join(RUN_TOPICS)})")
     tracks = {topic: Track(topic, _headers(buckets[topic]), _fields(topic, buckets[topic])) for topic in RUN_TOPICS}
-    return RunLog(path, tracks)
+    return RunLog(path, _unroll_passes(tracks))
+
+
+def _unroll_passes(tracks: dict[str, Track]) -> dict[str, Track]:
+    """Frame indices made unique across restarts of the capture's numbering: a looped replay's passes
+    (``mimic imitate --passes N``, ``mimic replay --loop``) or two recordings in one log each count
+    from their first frame again, and the report keys its frames by index, so every pass after the
+    first was dropped as a repeat (only the first pass was judged while falls, switches and the CoM
+    margin counted all). A pass starts at the capture stamp where the skeleton's frame index falls;
+    every message of pass p (by its origin stamp: the capture frame it descends from) gets
+    ``frame_index + p * stride``, stride = the largest capture frame index + 1."""
+    sk = tracks["capture/skeleton"]
+    if len(sk) < 2:
+        return tracks
+    order = np.argsort(sk.headers.stamp_s, kind="stable")
+    restarts = np.flatnonzero(np.diff(sk.frame_index[order]) < 0) + 1
+    if not len(restarts):
+        return tracks
+    starts = sk.headers.stamp_s[order][restarts]
+    stride = int(sk.frame_index.max()) + 1
+    out = {}
+    for topic, track in tracks.items():
+        if "frame_index" not in track.fields or not len(track):
+            out[topic] = track
+            continue
+        h = track.headers
+        stamps = np.where(np.isfinite(h.origin_s) & (h.origin_s > 0), h.origin_s, h.stamp_s)
+        passes = np.searchsorted(starts, stamps, side="right")
+        out[topic] = Track(topic, h, {**track.fields, "frame_index": track.frame_index + passes * stride})
+    return out
