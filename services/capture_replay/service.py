@@ -12,6 +12,7 @@ import zenoh
 from services.capture_replay.contract import CONTRACT, ReplayOptions, Settings
 from services.capture_replay.readers import MULTI_BODY_READERS, read_recording
 from services.capture_replay.replayer import Emission, replay
+from services.capture_replay.timing import ReplaySchedule
 from shared.bus import Node
 from shared.errors import MimicError, RequestError, reason
 from shared.messages.skeleton import confidence_name, hand_state_name, tracking_name
@@ -40,6 +41,7 @@ class CaptureReplay:
         """Read the recording (errors go back to the caller) and start playing it; a replay with an
         owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
+        ReplaySchedule(seq.times, options.timing, seq.source)  # an empty window is refused here, not failed in the replay
         stop = threading.Event()
         watch = self._watch_owner(options, stop) if options.owner else None  # refused here, the one playing plays on
         with self._lock:
@@ -98,7 +100,9 @@ class CaptureReplay:
         return watch
 
     def _play(self, seq, options: ReplayOptions, stop: threading.Event, watch=None) -> None:
-        total = len(seq) if not options.timing.loop else 0
+        timing = options.timing
+        window = len(ReplaySchedule(seq.times, timing, seq.source))
+        total = window if not timing.loop else 0 if timing.passes is None else window * timing.passes
         self._status(options, "started", 0, total, f"{len(seq)} frames at {seq.rate_hz:.1f} Hz from {seq.source}")
         last_status = time.monotonic()
         sent = 0

@@ -25,11 +25,14 @@ class ReplayTiming(BaseModel):
     loop: bool = Field(False, description="start again after the last frame of the window")
     start_s: float = Field(0.0, ge=0.0, description="window start [s after the first frame]")
     stop_s: float | None = Field(None, gt=0.0, description="window end, inclusive [s after the first frame]; None: the end")
+    passes: int | None = Field(None, ge=1, description="with loop: end after this many passes of the window; None: loop until stopped")
 
     @model_validator(mode="after")
     def _window(self) -> "ReplayTiming":
         if self.stop_s is not None and self.stop_s <= self.start_s:
             raise ValueError(f"stop_s ({self.stop_s}) must be after start_s ({self.start_s})")
+        if self.passes is not None and not self.loop:
+            raise ValueError("passes needs loop (one pass is the replay without loop)")
         return self
 
 
@@ -70,12 +73,14 @@ class ReplaySchedule:
     @property
     def duration_s(self) -> float | None:
         """Wall time of one whole replay [s] (first to last emission), None when looping forever."""
-        return None if self.timing.loop else float(self._wall[-1])
+        if self.timing.loop:
+            return None if self.timing.passes is None else float((self.timing.passes - 1) * self.period_s + self._wall[-1])
+        return float(self._wall[-1])
 
     def tick(self, n: int) -> Tick | None:
         """The n-th emission (n >= 0), or None after the last one of a non-looping replay."""
         p, k = divmod(n, len(self))
-        if p > 0 and not self.timing.loop:
+        if p > 0 and (not self.timing.loop or (self.timing.passes is not None and p >= self.timing.passes)):
             return None
         return Tick(float(p * self.period_s + self._wall[k]), int(self.indices[k]), p, float(self._rec[k]))
 
@@ -91,4 +96,7 @@ class ReplaySchedule:
             return 0
         p = int(elapsed_s // self.period_s) if self.timing.loop else 0
         k = int(np.searchsorted(self._wall, elapsed_s - p * self.period_s + 1e-12, side="right")) - 1
-        return p * len(self) + max(k, 0) if self.timing.loop else min(max(k, 0), len(self) - 1)
+        if not self.timing.loop:
+            return min(max(k, 0), len(self) - 1)
+        n = p * len(self) + max(k, 0)
+        return n if self.timing.passes is None else min(n, self.timing.passes * len(self) - 1)

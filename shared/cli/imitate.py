@@ -179,7 +179,8 @@ def clip_folders(clips: list[str]) -> list[str]:
 
 def replay_body(args: argparse.Namespace, clip: str) -> dict:
     body: dict = {"path": clip_path(clip), "seed": noise_seed(args),
-                  "timing": {"speed": args.speed, "start_s": args.start, "stop_s": args.stop, "loop": args.passes > 1}}
+                  "timing": {"speed": args.speed, "start_s": args.start, "stop_s": args.stop, "loop": args.passes > 1,
+                             **({"passes": args.passes} if args.passes > 1 else {})}}
     if (noise := noise_options(args)) is not None:
         body["noise"] = noise
     return body
@@ -207,11 +208,8 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     period = (window + frame_s) / args.speed  # one pass [s, wall]
     begun = time.monotonic()
     deadline = begun + args.passes * period + 60.0
-    state, stopping = None, args.passes > 1
-    while time.monotonic() < deadline:
-        if stopping and time.monotonic() - begun >= args.passes * period:
-            request(session, keys, "capture-replay", "stop", {})
-            stopping = False
+    state = None
+    while time.monotonic() < deadline:  # capture-replay ends the replay after its passes (timing.passes)
         try:
             status = rec.statuses.get(timeout=1.0)
         except queue.Empty:
@@ -221,7 +219,7 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
             break
     if state is None:
         raise MimicError(f"{clip}: the replay did not end within {deadline - begun:.0f} s")
-    if state.state != ("stopped" if args.passes > 1 else "finished"):
+    if state.state != "finished":
         raise MimicError(f"{clip}: replay {state.state}: {state.detail}")
     time.sleep(args.tail_s)
     count = rec.end()

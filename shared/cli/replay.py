@@ -20,6 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="recording file, or deepmimic:<clip> (walk, kick, punch, dance_a, …)")
     p.add_argument("--speed", type=float, default=1.0, help="speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="loop until stopped")
+    p.add_argument("--passes", type=int, default=None, help="loop the window this many times, then end (implies --loop)")
     p.add_argument("--start", type=float, default=0.0, help="start offset [s]")
     p.add_argument("--stop", type=float, default=None, help="stop offset [s]")
     add_noise_arguments(p, old_names=True)
@@ -59,7 +60,10 @@ def options(args: argparse.Namespace) -> dict:
     path = args.file
     if Path(path).exists():
         path = str(Path(path).resolve())
-    body: dict = {"path": path, "timing": {"speed": args.speed, "loop": args.loop, "start_s": args.start, "stop_s": args.stop}, "seed": noise_seed(args), "body": args.body}
+    timing = {"speed": args.speed, "loop": args.loop or args.passes is not None, "start_s": args.start, "stop_s": args.stop}
+    if args.passes is not None:
+        timing["passes"] = args.passes
+    body: dict = {"path": path, "timing": timing, "seed": noise_seed(args), "body": args.body}
     if (noise := noise_options(args)) is not None:
         body["noise"] = noise
     return body

@@ -237,6 +237,7 @@ def test_replay_and_imitate_refuse_invalid_options_before_any_bus_traffic():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     for argv, says in ((["replay", "deepmimic:walk", "--speed", "0"], "timing.speed"),
                        (["replay", "deepmimic:walk", "--jitter-m", "-1"], "jitter_m"),
+                       (["replay", "deepmimic:walk", "--passes", "0"], "passes"),
                        (["imitate", "walk", "--start", "3", "--stop", "1"], "stop_s"),
                        (["imitate", "walk", "--noise-leap-rate", "2"], "leap_rate"),
                        # imitate's own: a traceback (--settle-s -1) or, after the whole clip ran, a lost report
@@ -279,6 +280,20 @@ def test_a_seed_alone_switches_the_noise_on_in_replay_and_imitate():
     assert imitate["noise"] == {} and imitate["seed"] == 3
     plain = replay_body(parse(["imitate", "walk"]), "walk")
     assert "noise" not in plain and plain["seed"] == 0
+
+
+def test_passes_reach_capture_replay_which_ends_the_loop_itself():
+    """imitate --passes N stopped the loop from the client, up to 1 s late (122 frames for 3 passes of 39)."""
+    from services.capture_replay.contract import ReplayOptions
+    from shared.cli import build_parser
+    from shared.cli.imitate import replay_body
+    from shared.cli.replay import options
+
+    parse = build_parser().parse_args
+    for body in (replay_body(parse(["imitate", "walk", "--passes", "3"]), "walk"), options(parse(["replay", "walk", "--passes", "3"]))):
+        timing = ReplayOptions.model_validate(body).timing
+        assert timing.loop and timing.passes == 3
+    assert ReplayOptions.model_validate(replay_body(parse(["imitate", "walk"]), "walk")).timing.passes is None
 
 
 def test_ctrl_c_while_a_command_loads_ends_it_quietly_and_leaves_the_callers_handlers(monkeypatch):

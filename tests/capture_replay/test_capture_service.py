@@ -94,6 +94,39 @@ def test_bad_requests_get_a_reason_are_counted_and_the_service_keeps_running(tmp
     assert svc.proc.poll() is None
 
 
+def test_an_empty_window_is_refused_and_the_service_stays_healthy(tmp_path, session, start_service):
+    """--start 5 on a 1 s file failed inside the replay: capture-replay was 'degraded' from then on
+    (the compose healthcheck failing) through every later good replay."""
+    path, _ = _ntu(tmp_path)
+    svc = start_service(*SERVICE)
+    reply = query_json(session, "mimic/service/capture-replay/replay", {"path": str(path), "timing": {"start_s": 5.0}})
+    assert not reply["ok"] and "no frame between start 5.0 s" in reply["error"]
+    health = svc.health(session)
+    assert health["status"] == "ok" and health["last_error"] is None
+    assert health["rejected"]["mimic/service/capture-replay/replay"] == 1
+
+
+def test_a_loop_of_n_passes_sends_n_passes_and_finishes(tmp_path, session, start_service, collect):
+    """mimic imitate --passes N stopped the loop from the client, up to 1 s late: more than N passes."""
+    path, _ = _ntu(tmp_path, n=10)
+    start_service(*SERVICE)
+    frames, statuses = collect("mimic/capture/skeleton"), collect("mimic/capture/status")
+    time.sleep(0.3)
+    reply = query_json(session, "mimic/service/capture-replay/replay",
+                       {"path": str(path), "timing": {"speed": 5.0, "loop": True, "passes": 3}})
+    assert reply["ok"]
+    deadline = time.monotonic() + 15
+    while not any(s.state == "finished" for s in _status(statuses.samples)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    got = [codec.decode(p, SkeletonFrame).frame_index for _, p, _ in frames.samples]
+    assert got == list(range(10)) * 3
+    final = [s for s in _status(statuses.samples) if s.state == "finished"]
+    assert final and final[-1].frames_sent == 30 and final[-1].frames_total == 30
+    refused = query_json(session, "mimic/service/capture-replay/replay", {"path": str(path), "timing": {"passes": 2}})
+    assert not refused["ok"] and "passes needs loop" in refused["error"]
+
+
 def test_startup_file_replays_and_exits_when_asked(tmp_path, router, session, collect):
     import subprocess, sys
 
