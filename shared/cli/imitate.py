@@ -227,6 +227,7 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     report = write_report(folder / "run.mcap", folder, ReportSettings(video=args.video, video_frames=args.video_frames))
     s = report.summary
     s["messages_logged"], s["balance_control"] = count, balance
+    s["replay"] = {k: v for k, v in body.items() if k != "owner"}  # path, timing (speed, window, passes), noise, seed
     s["mapping"] = _health(session, keys, "motion-mapping").get("detail", {}).get("mapping")  # method, upper_frame_blend, heading_window_s
     s["balance_control_this_clip"] = {k: balance[k] - before.get(k, 0) for k in _COUNTERS if isinstance(balance.get(k), int)}
     (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
@@ -305,6 +306,7 @@ def run(args: argparse.Namespace) -> int:
             owner = uuid.uuid4().hex  # killed or cut off, this command's replays stop with it
             token = session.liveliness().declare_token(keys.client_token("replay", owner))  # noqa: F841 - held: a dropped token is undeclared
             summaries: dict[str, dict] = {}
+            failed: dict[str, str] = {}
             interrupted = None
             try:
                 for clip, name in zip(args.clips, clip_folders(args.clips)):
@@ -313,6 +315,7 @@ def run(args: argparse.Namespace) -> int:
                     except MimicError as exc:
                         rec.end()
                         print(f"{clip}: failed: {exc}")
+                        failed[name] = str(exc)
                         continue
                     except KeyboardInterrupt:  # Ctrl-C: stop this clip's replay, keep what the clips before it made
                         interrupted = clip
@@ -331,7 +334,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"run folder {out}" + (" (QP bypassed)" if args.bypass else ""))
         for name, s in summaries.items():
             print(_line(name, s))
-        _write_batch(out, summaries, args)
+        _write_batch(out, summaries, args, failed)
         if interrupted is not None:
             print(f"mimic imitate: stopped (Ctrl-C) during {interrupted}; its folder holds the log so far (run.mcap), "
                   "no report; the clips before it are complete")
@@ -350,9 +353,12 @@ def _or_dash(value) -> str:
     return "–" if value is None else str(value)
 
 
-def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace) -> None:
+def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace, failed: dict[str, str] | None = None) -> None:
+    """batch.json / batch.md: the clips side by side, and the clips that failed with their reason."""
     out.mkdir(parents=True, exist_ok=True)
-    batch = {"bypass": args.bypass, "clips": summaries, "noise": noise_options(args) is not None}
+    failed = failed or {}
+    batch = {"bypass": args.bypass, "clips": summaries, "noise": noise_options(args) is not None,
+             "seed": noise_seed(args), "failed": failed}
     (out / "batch.json").write_text(json.dumps(batch, indent=2) + "\n")
     lines = ["| clip | falls | WBF D | WBF S | LLF D | LLF S | switches (false) | capture→command p99 [ms] |", "|---|---|---|---|---|---|---|---|"]
     for name, s in summaries.items():
@@ -360,4 +366,6 @@ def _write_batch(out: Path, summaries: dict[str, dict], args: argparse.Namespace
         p99 = s["latency_ms"]["capture_to_command"]["p99"]
         lines.append(f"| {name} | {s['falls']} | " + " | ".join("–" if c is None else f"{c:.3f}" for c in cells)
                      + f" | {s['mode_switches']} ({_or_dash(s.get('false_mode_switches'))}) | {'–' if p99 is None else f'{p99:.2f}'} |")
+    if failed:  # a clip that failed is named with its reason, not left out silently
+        lines += ["", *(f"failed: {name}: {why}" for name, why in failed.items())]
     (out / "batch.md").write_text("\n".join(lines) + "\n")

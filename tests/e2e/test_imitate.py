@@ -32,6 +32,7 @@ def test_one_command_imitates_a_clip_in_physics_and_writes_the_run_folder(tmp_pa
     s = json.loads((folder / "summary.json").read_text())
     assert s["frames"] >= 25, s["frames"]  # 1 s at 30 Hz = 31 frames; a few may be lost to a loaded machine
     assert s["falls"] == 0
+    assert s["replay"]["timing"]["stop_s"] == 1.0 and s["replay"]["noise"] == {} and s["replay"]["seed"] == 0  # what ran
     lat = s["latency_ms"]
     for hop in ("capture_to_targets", "targets_to_command", "capture_to_command", "capture_to_similarity"):
         assert lat[hop]["count"] >= s["frames"] - 3 and 0 < lat[hop]["p50"] < 100, (hop, lat[hop])
@@ -92,3 +93,18 @@ def test_a_clip_without_foot_contacts_shows_no_false_switch_count(tmp_path) -> N
                                     seed=None))
     md = (tmp_path / "batch.md").read_text()
     assert "| kick | 0 | 0.900 | – | 0.950 | – | 2 (–) | 7.50 |" in md and "| 2 (0) |" in md and "None" not in md
+    assert "failed" not in md
+
+
+def test_a_failed_clip_is_named_in_the_batch_with_its_reason(tmp_path) -> None:
+    """It was left out of batch.md and batch.json silently (three failures made an empty table)."""
+    import argparse
+
+    from shared.cli.imitate import _write_batch
+
+    args = argparse.Namespace(bypass=False, noise=False, noise_jitter_m=None, noise_leap_rate=None, noise_dropout_rate=None, seed=4)
+    _write_batch(tmp_path, {}, args, {"walk": "replay failed: no frame between start 10.0 s and stop None s"})
+    assert "failed: walk: replay failed: no frame between start 10.0 s" in (tmp_path / "batch.md").read_text()
+    batch = json.loads((tmp_path / "batch.json").read_text())
+    assert batch["failed"] == {"walk": "replay failed: no frame between start 10.0 s and stop None s"} and batch["seed"] == 4
+    assert batch["noise"] is True  # a seed given switches the noise on
