@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter
+
+import zenoh
 
 from shared.cli.busclient import open_client
 from shared.keys import Keys
@@ -20,7 +23,10 @@ def run(args: argparse.Namespace) -> int:
         if not tokens:
             print(f"no mimic service is running under {keys.root!r} at {args.router}")
             return 1
-        reports = [json.loads(r.ok.payload.to_bytes()) for r in session.get(f"{keys.root}/service/*/health", timeout=3) if r.ok]
+        # every instance's reply: zenoh's default consolidation keeps one reply per key, which hid a second
+        # instance of a service (two balance controllers driving one robot looked like one)
+        reports = [json.loads(r.ok.payload.to_bytes()) for r in session.get(
+            f"{keys.root}/service/*/health", timeout=3, consolidation=zenoh.ConsolidationMode.NONE) if r.ok]
     if args.json:
         for report in reports:
             print(json.dumps(report))
@@ -34,6 +40,15 @@ def run(args: argparse.Namespace) -> int:
         )
         if report["last_error"]:
             print(f"  last error: {report['last_error']}")
+    instances = Counter(t.split("/service/", 1)[1].split("/", 1)[0] for t in tokens)
+    for service, n in sorted(instances.items()):
+        if n > 1:
+            print(f"warning: {n} instances of {service} are running (one per robot is expected); stop the extra one")
+    answered = {(r["service"], r["instance"]) for r in reports}
+    for token in tokens:
+        service, _, instance = token.split("/service/", 1)[1].partition("/")
+        if (service, instance) not in answered:
+            print(f"warning: {service} ({instance}) is alive but did not answer its health query within 3 s")
     return 0
 
 

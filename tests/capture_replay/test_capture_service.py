@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 
-from conftest import query_json
+from conftest import ROOT, query_json
 from services.capture_replay.readers import write_ntu_skeleton
 from shared import codec
 from shared.keys import Keys
@@ -311,3 +313,16 @@ def test_a_no_wait_replay_plays_on_says_how_to_stop_it_and_hears_who_took_over(r
         time.sleep(0.05)
         mine = [s for s in _status(status.samples) if s.replay_id == replay_id]
     assert mine[-1].state == "stopped" and f"replay {other['result']['replay_id']} took over" in mine[-1].detail
+
+
+def test_mimic_status_lists_every_instance_and_warns_of_a_second_one(router, session, start_service):
+    """Two instances of a service (a second mimic up --only ... --no-router) showed as one row: the health
+    query's replies were consolidated per key."""
+    first, second = start_service(*SERVICE), start_service(*SERVICE)
+    for svc in (first, second):
+        svc.wait_alive(session)
+    done = subprocess.run([sys.executable, "-m", "shared.cli", "status", "--router", router], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert first.instance in done.stdout and second.instance in done.stdout, done.stdout
+    assert "warning: 2 instances of capture-replay are running" in done.stdout
