@@ -40,10 +40,15 @@ def launches(host: str = "all", only: list[str] | None = None) -> list[Launch]:
     """The services for ``host`` ('control', 'training' or 'all'), optionally only the ``only`` names.
 
     Raises:
-        KeyError: an ``only`` name that is not a service, listing the services.
+        KeyError: an ``only`` name that is not a service, listing the services, or one that runs on
+            the other host (``mimic up --host control --only policy-inference`` started nothing).
     """
     names = [s.name for s in STACK]
     for name in only or ():
         if name not in names:
             raise KeyError(f"unknown service {name!r}; services are: {', '.join(names)}")
+        home = next(s.host for s in STACK if s.name == name)
+        if host != "all" and home != host:
+            raise KeyError(f"{name} is a {home}-host service, not one of --host {host}'s "
+                           f"({', '.join(s.name for s in STACK if s.host == host)})")
     return [s for s in STACK if (host == "all" or s.host == host) and (not only or s.name in only)]

@@ -316,3 +316,16 @@ def test_ctrl_c_while_a_command_loads_ends_it_quietly_and_leaves_the_callers_han
         shared.cli.main(["reach", "0.3", "0.3", "0.3"])
     assert exit_.value.code == 130
     assert {sig: signal.getsignal(sig) for sig in before} == before
+
+
+def test_mimic_up_refuses_a_service_name_it_would_not_start():
+    """--host control --only policy-inference (a training-host service) started nothing and ran on."""
+    with pytest.raises(KeyError, match="policy-inference is a training-host service"):
+        launches("control", ["policy-inference"])
+    with pytest.raises(KeyError, match="unknown service 'balance'"):
+        launches("all", ["balance"])
+    assert [s.name for s in launches("all", ["policy-inference"])] == ["policy-inference"]
+    done = subprocess.run([sys.executable, "-m", "shared.cli", "up", "--host", "control", "--only", "policy-inference",
+                           "--no-router", "--router", f"tcp/127.0.0.1:{free_port()}"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "policy-inference is a training-host service" in done.stdout, done.stdout + done.stderr
