@@ -103,13 +103,16 @@ def test_the_table_phase_marks_the_filter_hold_and_the_switch_until_the_robot_co
 
 
 def test_similarity_per_phase_is_the_mean_of_the_scripted_reports(run):
-    truth, report, _ = run
+    truth, report, out = run
     sim = report.summary["similarity"]
     assert sim["source"] == "reports"
     phase_of = {"double": "D", "right": "S", "walking": "W"}
+    rows = _rows(out / "similarity.csv")
     for p in ("D", "S", "W"):
         frames = [f for f in truth.frames if phase_of[synth.scripted_mode(f)] == p]
         assert sim[p]["frames"] == len(frames)
+        # the CSV's means_phase column gives the same means (its phase column is Table 1's, with "*")
+        assert sim[p]["wbf_mean"] == pytest.approx(np.mean([float(r["wbf"]) for r in rows if r["means_phase"] == p]), abs=1e-6)
         assert sim[p]["wbf_mean"] == pytest.approx(np.mean([truth.wbf[f] for f in frames]), abs=1e-9)
         assert sim[p]["llf_min"] == pytest.approx(min(truth.llf[f] for f in frames), abs=1e-9)
     assert report.summary["similarity_targets"]["D"]["wbf_mean"] == pytest.approx(0.99)

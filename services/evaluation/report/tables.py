@@ -111,7 +111,10 @@ def frame_similarity(run: RunLog, tl: Timeline, against: str = "state") -> Frame
 
 
 def _frame_columns(tl: Timeline) -> Columns:
-    return {"frame_index": tl.frame_index, "time_s": tl.time_s, "mode": tl.mode, "phase": tl.table_phase}
+    """phase: Table 1's (D/S/W and * for the mode-switch frames); means_phase: the mapper's mode as D/S/W, the
+    phase the report's WBF/LLF means group by (so a reader can recompute them from the CSV)."""
+    return {"frame_index": tl.frame_index, "time_s": tl.time_s, "mode": tl.mode, "phase": tl.table_phase,
+            "means_phase": tl.phase}
 
 
 def similarity_table(tl: Timeline, sim: FrameSimilarity) -> Columns:
