@@ -240,10 +240,12 @@ def test_a_rebuild_in_the_run_folder_keeps_what_the_run_added_from_the_services_
     first = write_report(tmp_path / "run.mcap", out).summary
     assert "mapping" not in first
     added = {"messages_logged": 1234, "mapping": {"method": "ga_lvvj"}, "balance_control": {"steps": 9},
-             "balance_control_this_clip": {"steps": 5}}
+             "balance_control_this_clip": {"steps": 5}, "replay": {"path": "walk", "seed": 3}}
     (out / "summary.json").write_text(json.dumps({**first, **added, "falls": 99}))
+    (out / "video.mp4").write_bytes(b"the run's video")
     again = write_report(tmp_path / "run.mcap", out).summary
     assert {k: again[k] for k in added} == added and again["falls"] == first["falls"]  # computed fields are recomputed
+    assert "video.mp4" in again["files"] and "video.mp4" not in first["files"]  # the run's video is still listed
     assert json.loads((out / "summary.json").read_text())["mapping"] == {"method": "ga_lvvj"}
     elsewhere = write_report(tmp_path / "run.mcap", tmp_path / "other").summary
     assert not set(added) & set(elsewhere)

@@ -73,7 +73,7 @@ def _report_md(summary: dict, table_md: str, figures: dict[str, Path], name: str
 
 
 #: what `mimic imitate` adds to summary.json from the services' health at the run's end: not in the log
-RUN_TIME_FIELDS = ("messages_logged", "balance_control", "balance_control_this_clip", "mapping")
+RUN_TIME_FIELDS = ("messages_logged", "balance_control", "balance_control_this_clip", "mapping", "replay")
 
 
 def _run_time_fields(path: Path) -> dict:
@@ -138,6 +138,8 @@ def write_report(log_path: str | Path, out: str | Path, settings: ReportSettings
         from services.evaluation.report.video import write_video  # noqa: PLC0415 - needs an OpenGL context
 
         files["video.mp4"] = write_video(run, out / "video.mp4", max_frames=settings.video_frames, size=settings.video_size)
+    elif (out / "video.mp4").is_file():  # rebuilt in its run folder without rendering: the run's video is still there
+        files["video.mp4"] = out / "video.mp4"
     summary["files"] = sorted(files) + ["summary.json", "report.md"]
     summary.update(_run_time_fields(out / "summary.json"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
