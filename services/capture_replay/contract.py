@@ -73,7 +73,8 @@ CONTRACT = Contract(
         Port("capture/status", rate_hz=1.0, latest=False, doc="replay started / progress every second / finished"),
     ),
     requests={
-        "replay": "start a replay; body: ReplayOptions JSON; replies the replay id and frame count",
+        "replay": "start a replay; body: ReplayOptions JSON (timing.passes: end a loop after N passes); replies the replay id, "
+                  "the file's frame count, duration and rate and the window's (window_frames, window_s)",
         "stop": "stop the current replay; body {\"replay_id\": ID} stops it only if it is that one",
     },
 )

@@ -41,7 +41,7 @@ class CaptureReplay:
         """Read the recording (errors go back to the caller) and start playing it; a replay with an
         owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
-        ReplaySchedule(seq.times, options.timing, seq.source)  # an empty window is refused here, not failed in the replay
+        schedule = ReplaySchedule(seq.times, options.timing, seq.source)  # an empty window is refused here, not failed in the replay
         stop = threading.Event()
         watch = self._watch_owner(options, stop) if options.owner else None  # refused here, the one playing plays on
         with self._lock:
@@ -57,6 +57,8 @@ class CaptureReplay:
         multi = Path(options.path).suffix.lower() in MULTI_BODY_READERS
         bodies = seq.extras.get("bodies", {}) if multi else {}
         return {"replay_id": options.replay_id, "frames": len(seq), "duration_s": seq.duration_s, "rate_hz": seq.rate_hz,
+                # what this replay plays: the window's frames and span [s of the recording], once per pass
+                "window_frames": len(schedule), "window_s": float(schedule.span_s),
                 # the body read from a multi-body file (the reader's rule, or options.body); None for one-subject formats
                 "body_id": seq.body_id if multi else None,
                 # the file's other bodies and their frame counts (Kinect v2 gives a person tracked again a new id)

@@ -59,12 +59,18 @@ class ReplaySchedule:
         stop = np.inf if timing.stop_s is None else timing.stop_s
         self.indices = np.flatnonzero((rel >= timing.start_s - 1e-9) & (rel <= stop + 1e-9))
         if self.indices.size == 0:
-            raise RecordingError(source, "all frames", f"no frame between start {timing.start_s} s and stop {timing.stop_s} s; the recording spans 0..{rel[-1]:.3f} s")
+            until = "the end" if timing.stop_s is None else f"stop {timing.stop_s} s"
+            raise RecordingError(source, "all frames", f"no frame between start {timing.start_s} s and {until}; the recording spans 0..{rel[-1]:.3f} s")
         self.timing = timing
         self._rec = rel[self.indices]
         self._wall = (self._rec - self._rec[0]) / timing.speed
         frame_dt = float(np.median(np.diff(rel))) if len(rel) > 1 else 1.0 / 30.0
         self.period_s = (self._rec[-1] - self._rec[0] + frame_dt) / timing.speed
+
+    @property
+    def span_s(self) -> float:
+        """Recording time from the window's first frame to its last [s]."""
+        return float(self._rec[-1] - self._rec[0])
 
     def __len__(self) -> int:
         """Frames per pass."""

@@ -117,7 +117,9 @@ def run(args: argparse.Namespace) -> int:
         chosen = f", body {result['body_id']}" if result.get("body_id") is not None else ""
         length = (f"{result['frames']} frames, {result['duration_s']:.2f} s at {result['rate_hz']:.1f} Hz" if result["frames"] > 1
                   else "1 frame")  # one frame has no rate
-        print(f"replaying {args.file}: {length}{chosen} (replay {result['replay_id']})")
+        window = result.get("window_frames", result["frames"])
+        played = "" if window == result["frames"] else f"; playing {window} frames ({result['window_s']:.2f} s) from {args.start:g} s"
+        print(f"replaying {args.file}: {length}{chosen}{played} (replay {result['replay_id']})")
         if others := result.get("other_bodies"):
             left = ", ".join(f"body {k} ({n} frame{'s' if n != 1 else ''})" for k, n in others.items())
             print(f"  not replayed: {left}; --body ID replays another")

@@ -173,6 +173,8 @@ def test_a_cyclic_clip_walked_three_cycles_on_keeps_walking_without_a_jump(clips
     each cycle's poses are the first cycle's (every inter-joint distance equal, the gait repeats)."""
     one = clips["walk"]
     three = read_recording("deepmimic:walk:cycles=3")
+    bare = read_recording("walk:cycles=3")  # as bare 'walk' works (mimic imitate walk:cycles=3 was refused)
+    np.testing.assert_array_equal(bare.positions, three.positions)
     n = len(one)
     assert len(three) == 3 * (n - 1) + 1 and three.extras["cycles"] == 3
     base1, base3 = one.positions[:, J["SpineBase"]], three.positions[:, J["SpineBase"]]

@@ -61,7 +61,9 @@ def test_speed_window_and_noise_options_are_honoured(tmp_path, session, start_se
     frames = collect("mimic/capture/skeleton")
     time.sleep(0.3)
     body = {"path": str(path), "timing": {"speed": 4.0, "start_s": 0.5}, "noise": {"jitter_m": 0.01, "leap_rate": 0.0}, "seed": 3}
-    assert query_json(session, "mimic/service/capture-replay/replay", body)["ok"]
+    reply = query_json(session, "mimic/service/capture-replay/replay", body)
+    assert reply["ok"] and reply["result"]["frames"] == 30  # the file
+    assert reply["result"]["window_frames"] == 15 and reply["result"]["window_s"] == pytest.approx(14 / 30)  # what plays
     got = [codec.decode(p, SkeletonFrame) for _, p, _ in frames.wait_for(15, 10)]
     assert got[0].frame_index == 15 and len(got) == 15
     span = got[-1].header.origin_stamp_s - got[0].header.origin_stamp_s
@@ -102,7 +104,7 @@ def test_an_empty_window_is_refused_and_the_service_stays_healthy(tmp_path, sess
     path, _ = _ntu(tmp_path)
     svc = start_service(*SERVICE)
     reply = query_json(session, "mimic/service/capture-replay/replay", {"path": str(path), "timing": {"start_s": 5.0}})
-    assert not reply["ok"] and "no frame between start 5.0 s" in reply["error"]
+    assert not reply["ok"] and "no frame between start 5.0 s and the end" in reply["error"]
     health = svc.health(session)
     assert health["status"] == "ok" and health["last_error"] is None
     assert health["rejected"]["mimic/service/capture-replay/replay"] == 1

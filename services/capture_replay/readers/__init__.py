@@ -55,7 +55,8 @@ def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequ
             or ``body`` given for a single-subject format.
     """
     text = str(path)
-    if text.startswith("deepmimic:") or (not Path(text).exists() and Path(text).suffix == "" and text in available_clips()):
+    # a bare installed clip name, with options too ('walk', 'walk:cycles=3'), unless a file of that name exists
+    if text.startswith("deepmimic:") or (not Path(text).exists() and text.split(":", 1)[0] in available_clips()):
         name, *options = text.removeprefix("deepmimic:").split(":")
         if body is not None:
             raise RecordingError(text, "file", f"a DeepMimic clip holds one subject; body= applies to {sorted(MULTI_BODY_READERS)} files")
