@@ -75,6 +75,19 @@ def test_marker_joints_are_at_their_markers_in_metres(tmp_path):
     np.testing.assert_allclose(_dist(p, "Head", "SpineShoulder"), np.linalg.norm(head - spine_shoulder) / 1000, atol=1e-9)
 
 
+def test_a_body_of_no_human_size_is_refused_as_a_unit_fault(tmp_path):
+    """Millimetre data labelled m read as a 1.7 km person and replayed without a word."""
+    path = tmp_path / "wrong.c3d"
+    _write(tmp_path, name="right.c3d")
+    c3d = ezc3d.c3d(str(tmp_path / "right.c3d"))
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["m"]  # the same millimetre numbers, labelled metres
+    c3d.write(str(path))
+    with pytest.raises(RecordingError) as err:
+        read_c3d(path)
+    assert err.value.where == "POINT:UNITS" and "millimetres labelled m?" in err.value.what
+    assert len(read_c3d(tmp_path / "right.c3d")) == 10
+
+
 def test_metre_files_read_like_millimetre_files(tmp_path):
     """POINT:UNITS is honoured: the same body written in m and in mm reads to the same positions."""
     a = read_c3d(_write(tmp_path, name="mm.c3d")).positions
@@ -161,5 +174,5 @@ def test_a_file_cut_short_is_refused_naming_the_first_missing_frame(tmp_path):
     with pytest.raises(RecordingError) as err:
         read_recording(cut)
     assert err.value.path == str(cut) and err.value.where.startswith("frame ") and "of the 200 frames" in err.value.what
-    got = int(err.value.where.split()[1]) - 1
-    assert 0 < got < 200
+    got = int(err.value.where.split()[1])  # the first missing frame, counted from 0 as every reader counts
+    assert 0 < got < 200 and f"ends after {got} of" in err.value.what

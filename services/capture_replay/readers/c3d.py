@@ -13,7 +13,8 @@ dropped; * = L or R):
     HandTip*       Wrist + 2 (FIN - Wrist)            Thumb*     Hand + (*WRA - Wrist)
     Knee*          *KNE        Ankle*  *ANK           Foot*      *TOE
 
-Units from POINT:UNITS (mm when absent). Samples the C3D marks invalid (ezc3d gives NaN) are gaps:
+Units from POINT:UNITS (mm when absent); a body whose ankles-to-head distance is outside 0.3-3 m is
+refused as a unit fault (BODY_SIZE_M). Samples the C3D marks invalid (ezc3d gives NaN) are gaps:
 the joints that need the marker are NOT_TRACKED in that frame and hold the nearest earlier valid
 position (the first valid one before it is seen), the way the Kinect SDK holds a lost joint;
 infinite values are rejected. Up is the axis from the pelvis to the head markers; the lab floor is
@@ -75,7 +76,7 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
     announced = _header_frames(path)
     got = int(np.shape(c3d["data"]["points"])[2])
     if announced is not None and got < announced:
-        raise RecordingError(path, f"frame {got + 1}", f"the file ends after {got} of the {announced} frames its "
+        raise RecordingError(path, f"frame {got}", f"the file ends after {got} of the {announced} frames its "
                              "header announces (cut off?)")
     rate = float(c3d["header"]["points"]["frame_rate"])
     if not rate > 0:
@@ -88,6 +89,22 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
         _, n, f = np.argwhere(inf)[0]
         raise RecordingError(path, f"frame {f}", f"marker {labels[n]} has an infinite coordinate")
     return {lab: data[:, i].T for i, lab in enumerate(labels)}, rate
+
+
+BODY_SIZE_M = (0.3, 3.0)
+"""A person's ankles-to-head distance lies in this range [m]: outside it POINT:UNITS is wrong (mm
+data labelled m made a 1.7 km person, replayed without a word: an empty skeleton panel, a robot fall)."""
+
+
+def _check_size(path: Path, joints: np.ndarray) -> None:
+    """Refuse a body of no human size (``BODY_SIZE_M``), naming the size and the likely unit fault."""
+    ankles = 0.5 * (joints[:, JOINT_INDEX["AnkleLeft"]] + joints[:, JOINT_INDEX["AnkleRight"]])
+    size = float(np.nanmedian(np.linalg.norm(joints[:, JOINT_INDEX["Head"]] - ankles, axis=1)))
+    lo, hi = BODY_SIZE_M
+    if not lo <= size <= hi:
+        hint = "millimetres labelled m?" if size > hi else "metres labelled mm?"
+        raise RecordingError(path, "POINT:UNITS", f"the body measures {size:.4g} m from ankles to head (a person: "
+                             f"{lo}-{hi} m): the units look wrong ({hint})")
 
 
 def _bell_hips(m: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -158,6 +175,7 @@ def read_c3d(path: str | Path, *, placement: Placement = Placement()) -> Skeleto
         held = np.maximum.accumulate(np.where(gap[:, j], 0, np.arange(len(gap))))
         held[: valid[0]] = valid[0]
         joints[:, j] = joints[held, j]
+    _check_size(path, joints)
     up = dominant_axis(np.mean(joints[:, JOINT_INDEX["Head"]] - joints[:, JOINT_INDEX["SpineBase"]], axis=0))
     placed = place_facing_sensor(joints, up, 0.0, placement, str(path))
     t = len(joints)
