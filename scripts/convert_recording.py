@@ -29,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     except RecordingError as exc:
         print(f"convert_recording: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the output: a missing folder, no permission, a full disk
+        print(f"convert_recording: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(f"{args.input}: {len(seq)} frames, {seq.duration_s:.2f} s at {NTU_RATE_HZ:g} Hz, body {seq.body_id} -> {args.output}")
     return 0
 

@@ -87,3 +87,11 @@ def test_convert_refuses_an_output_it_would_mislabel(tmp_path, capsys, name):
 def test_a_body_for_a_deepmimic_clip_is_refused_as_for_other_single_subject_files():
     with pytest.raises(RecordingError, match="one subject"):
         read_recording("deepmimic:walk", body=2)
+
+
+def test_convert_into_a_missing_folder_says_so_in_one_line(tmp_path, capsys):
+    """It ended in a FileNotFoundError traceback."""
+    out = tmp_path / "nonexistent_dir" / "o.skeleton"
+    assert _convert_main()(["deepmimic:walk", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"cannot write {out}" in err and "No such file or directory" in err and len(err.strip().splitlines()) == 1
