@@ -170,8 +170,9 @@ class BalanceSettings:
     servos: its ground point at most share x tau_max / (m g) from the ankle along the foot's x (the
     pitch servo's torque limit) and y (roll), the static load one servo carries alone. The sole
     reaches 105 mm ahead of the ankle, but the ankle pitch servo's 3.0 N·m holds the 5.3 kg robot's
-    CoM only 58 mm ahead (roll: 3.3 N·m, 64 mm); share 0.3: 17 mm and 19 mm (the sole's centre, the
-    transitions' CoM goal, is 25 mm ahead: the CoM then stands at the bound). Without it, following
+    CoM only 58 mm ahead (roll: 3.3 N·m, 64 mm); share 0.3: 17 mm and 19 mm. The transitions' CoM
+    goal, the sole's centre (25 mm ahead), is brought within ANKLE_GOAL_SHARE of that reach
+    (_one_foot_centre; sent to the centre, the CoM met the bound as the foot lifted). Without it, following
     deepmimic walk at 0.25-0.4 speed (the person stands 1-2.4 s on one leg while the free leg
     reaches forward) the QP put its model CoM up to 40 mm ahead of the ankle, inside the sole; the
     physical ankle pitch sagged and rocked under the load, the measured CoM ran past 58 mm, the servo
