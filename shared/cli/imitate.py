@@ -202,8 +202,9 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
         rec.statuses.get_nowait()
     body = replay_body(args, clip) | ({"owner": owner} if owner else {})
     started = request(session, keys, "capture-replay", "replay", body, timeout_s=60.0)
-    played = "" if started["window_frames"] == started["frames"] else \
-        f"; playing {started['window_frames']} frames ({started['window_s']:.2f} s) from {args.start:g} s"
+    window_frames = started.get("window_frames", started["frames"])  # a capture-replay before session 15 does not say
+    played = "" if window_frames == started["frames"] else \
+        f"; playing {window_frames} frames ({started['window_s']:.2f} s) from {args.start:g} s"
     passes = f", {args.passes} passes" if args.passes > 1 else ""
     print(f"{clip}: {started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz{played}{passes}", flush=True)
     window = min(args.stop if args.stop is not None else np.inf, started["duration_s"]) - args.start
