@@ -108,6 +108,12 @@ class TransitionSettings:
     """Attributes (lengths [m], times [s], speeds [m/s], angles [rad]):
     margin_double_m / margin_single_m: support polygon shrink in double / single support.
     settle_s: the CoM stays inside the shrunk single-support polygon this long before the foot lifts.
+    landed_settle_s: after a foot is set down, the robot stands this long on both feet before a new
+    shift to one foot may begin [s]. Following deepmimic walk at 0.3 speed (the person's single
+    supports back to back), the robot set one foot down and began shifting onto it at once, still
+    rocking on its soles' edges, lifted the other and fell (2 of 9 runs at 0.25-0.4 speed, noise
+    seeds 0-2, after BalanceSettings.ankle_torque_share); with 0.3 s, 0 of 9, and the four
+    development clips at speed 1 (seed 0) are unchanged. 0: shift at once.
     shift_zmp_m: largest cart-table ZMP excursion from the CoM path [m] during the shift (sets its
     duration; 3 and 3.5 cm, a 0.51 / 0.47 s shift, changed no clip's single-support figures by more
     than .001 and put the physical CoM 37-59 mm outside the feet on walk and dance_a,
@@ -130,6 +136,7 @@ class TransitionSettings:
     margin_double_m: float = 0.01
     margin_single_m: float = 0.02
     settle_s: float = 0.05
+    landed_settle_s: float = 0.3
     shift_zmp_m: float = 0.02
     shift_min_s: float = 0.25
     shift_max_s: float = 1.5
@@ -186,6 +193,7 @@ class SupportMachine:
         self._lift_t, self._lift_s = 0.0, 1.0
         self._swing_start: FootPose | None = None
         self._ground_z = 0.0
+        self._since_landing = math.inf  # time in double support since a foot was last set down [s]
 
     @property
     def mode(self) -> Mode:
@@ -221,7 +229,8 @@ class SupportMachine:
         """Advance the machine one period toward the requested mode and return its constraint set."""
         s = self.settings
         if self.phase == Phase.DOUBLE:
-            if requested in (Mode.LEFT, Mode.RIGHT):
+            self._since_landing += self.dt
+            if requested in (Mode.LEFT, Mode.RIGHT) and self._since_landing >= s.landed_settle_s - 1e-9:
                 self.phase, self.side, self._settled = Phase.SHIFT, requested.value, 0.0
                 self._start_shift(snap, requested.value)
                 self._ground_z = float(np.mean([f.position[2] for f in snap.feet.values()]))
@@ -299,6 +308,6 @@ class SupportMachine:
                 swing = SwingTarget(free, goal, rot, np.zeros(3), speed)
                 return TickPlan(Phase.LOWER, single, single, s.margin_single_m, swing=swing, imitate_legs=False,
                                 com_target=hold, com_weight=s.place_com_weight)
-            self.phase, self.side = Phase.DOUBLE, None
+            self.phase, self.side, self._since_landing = Phase.DOUBLE, None, 0.0
             return self._double()
         raise RuntimeError(f"unreachable phase {self.phase}")

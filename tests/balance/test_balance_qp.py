@@ -339,3 +339,21 @@ def test_on_one_leg_the_com_stays_within_the_stance_ankles_torque_reach():
     assert abs(side) <= reach_y + 0.001
     _, unbounded, _ = _one_leg_lean(BalanceSettings(ankle_torque_share=None))
     assert unbounded > reach_x + 0.01  # the sole alone lets it go on forward
+
+
+def test_after_a_foot_is_set_down_the_robot_stands_on_both_before_shifting_again():
+    """A person's single supports back to back (a slow walk): the robot set one foot down and shifted onto
+    it at once, still rocking, and fell; now it stands landed_settle_s on both feet first."""
+    ctrl = BalanceController()
+    st = stand_pose()
+    phases = []
+    for k in range(900):
+        mode = "right" if k < 300 else "left"  # on the right leg, then at once the left: through double support
+        phases.append(ctrl.step(st, mode).diagnostics.phase)
+    assert "single" in phases[:300]
+    landed = next(k for k in range(300, 900) if phases[k] == "double")
+    shifted = next(k for k in range(landed, 900) if phases[k] == "shift")
+    settle = ctrl.settings.transitions.landed_settle_s
+    stood = (shifted - landed) * ctrl.settings.dt_s
+    assert stood >= 0.25 and stood == pytest.approx(settle, abs=0.015)  # with 0 it shifted in the period it landed
+    assert "single" in phases[shifted:]  # and then it goes onto the left leg
