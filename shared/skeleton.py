@@ -83,6 +83,10 @@ class HandConfidence(enum.IntEnum):
     HIGH = 1
 
 
+BODY_SIZE_M = (0.3, 3.0)
+"""A person's ankles-to-head distance lies in this range [m] (SkeletonSequence.plausibility_warnings)."""
+
+
 @dataclass(frozen=True)
 class SkeletonSequence:
     """One body's skeleton over time, as recorded.
@@ -164,6 +168,30 @@ class SkeletonSequence:
         if len(self) < 2:
             return 0.0
         return float(1.0 / np.median(np.diff(self.times)))
+
+    def body_size_m(self) -> float:
+        """Median distance from the ankles' midpoint to the head [m] (a standing person: ~1.3-1.7)."""
+        ankles = 0.5 * (self.joint("AnkleLeft") + self.joint("AnkleRight"))
+        return float(np.median(np.linalg.norm(self.joint("Head") - ankles, axis=1)))
+
+    def plausibility_warnings(self) -> list[str]:
+        """What makes this recording look like no person in metres (wrong units, a broken export): all
+        joints at one point, or a body outside BODY_SIZE_M. Warnings, not errors: a crouching or partly
+        tracked person can be small."""
+        size = self.body_size_m()
+        lo, hi = BODY_SIZE_M
+        if size < 1e-6:
+            return ["every frame has the head at the ankles (all joints at one point?): the robot has nothing to follow"]
+        if not lo <= size <= hi:
+            return [f"the body measures {size:.4g} m from ankles to head (a person: {lo}-{hi} m): wrong units?"]
+        reach = np.linalg.norm(self.positions - self.positions[:, JOINT_INDEX["SpineBase"]][:, None], axis=2)  # (T, 25)
+        far = np.argwhere(reach > hi)
+        if len(far):
+            f, j = far[0]
+            n = len(np.unique(far[:, 0]))
+            return [f"frame {f}: {KINECT_JOINTS[j]} is {reach[f, j]:.4g} m from SpineBase (a person: < {hi} m); "
+                    f"{n} such frame{'s' if n != 1 else ''}"]
+        return []
 
     def joint(self, name: str) -> np.ndarray:
         """(T, 3) trajectory of one joint by SDK name [m]."""

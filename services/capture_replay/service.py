@@ -42,6 +42,8 @@ class CaptureReplay:
         owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
         schedule = ReplaySchedule(seq.times, options.timing, seq.source)  # an empty window is refused here, not failed in the replay
+        for warning in seq.plausibility_warnings():
+            log.warning("%s: %s", seq.source, warning)
         stop = threading.Event()
         watch = self._watch_owner(options, stop) if options.owner else None  # refused here, the one playing plays on
         with self._lock:
@@ -63,7 +65,8 @@ class CaptureReplay:
                 "body_id": seq.body_id if multi else None,
                 # the file's other bodies and their frame counts (Kinect v2 gives a person tracked again a new id)
                 "other_bodies": {str(k): int(v) for k, v in bodies.items() if k != seq.body_id},
-                "instance": self.node.settings.instance}  # whose liveliness token `mimic replay` watches
+                "instance": self.node.settings.instance,  # whose liveliness token `mimic replay` watches
+                "warnings": seq.plausibility_warnings()}  # a file that looks like no person in metres, replayed anyway
 
     def stop(self, replay_id: str | None = None) -> dict:
         """Stop the replay under way; with ``replay_id``, only if it is that one (a client stopping

@@ -207,6 +207,8 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
         f"; playing {window_frames} frames ({started['window_s']:.2f} s) from {args.start:g} s"
     passes = f", {args.passes} passes" if args.passes > 1 else ""
     print(f"{clip}: {started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz{played}{passes}", flush=True)
+    for warning in started.get("warnings", ()):
+        print(f"  warning: {warning}", flush=True)
     window = min(args.stop if args.stop is not None else np.inf, started["duration_s"]) - args.start
     frame_s = 1.0 / started["rate_hz"] if started["rate_hz"] > 0 else 0.0  # a one-frame recording has no rate
     period = (window + frame_s) / args.speed  # one pass [s, wall]

@@ -120,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
         window = result.get("window_frames", result["frames"])
         played = "" if window == result["frames"] else f"; playing {window} frames ({result['window_s']:.2f} s) from {args.start:g} s"
         print(f"replaying {args.file}: {length}{chosen}{played} (replay {result['replay_id']})")
+        for warning in result.get("warnings", ()):
+            print(f"  warning: {warning}")
         if others := result.get("other_bodies"):
             left = ", ".join(f"body {k} ({n} frame{'s' if n != 1 else ''})" for k, n in others.items())
             print(f"  not replayed: {left}; --body ID replays another")

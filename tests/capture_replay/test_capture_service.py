@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, query_json
-from services.capture_replay.readers import write_ntu_skeleton
+from services.capture_replay.readers import read_recording, write_ntu_skeleton
 from shared import codec
 from shared.keys import Keys
 from shared.messages import FootContacts, ReplayStatus, SkeletonFrame
-from shared.skeleton import SkeletonSequence
+from shared.skeleton import JOINT_INDEX, SkeletonSequence
 
 SERVICE = ("services.capture_replay", "capture-replay")
 
@@ -328,3 +328,20 @@ def test_mimic_status_lists_every_instance_and_warns_of_a_second_one(router, ses
     assert done.returncode == 0, done.stdout + done.stderr
     assert first.instance in done.stdout and second.instance in done.stdout, done.stdout
     assert "warning: 2 instances of capture-replay are running" in done.stdout
+
+
+def test_a_recording_that_looks_like_no_person_is_replayed_with_a_warning(tmp_path, session, start_service):
+    """Every joint at (0, 0, 0), or one at 1e6 m, replayed without a word (WBF/LLF 0.000, an empty panel)."""
+    start_service(*SERVICE)
+    zeros = np.zeros((20, 25, 3))
+    far = read_recording("deepmimic:walk").positions[:20].copy()
+    far[4, JOINT_INDEX["Head"]] = [0.0, 1e6, 0.0]
+    expected = {"zeros": "all joints at one point", "far": "frame 4: Head is 1e+06 m from SpineBase"}
+    for name, pos in (("zeros", zeros), ("far", far)):
+        path = tmp_path / f"S001C001P001R001A00{len(name)}.skeleton"
+        write_ntu_skeleton(SkeletonSequence.from_positions(pos, 30.0, source=name), path)
+        reply = query_json(session, "mimic/service/capture-replay/replay", {"path": str(path), "timing": {"speed": 10}})
+        assert reply["ok"] and len(reply["result"]["warnings"]) == 1 and expected[name] in reply["result"]["warnings"][0], reply
+        time.sleep(0.3)
+    walk = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"speed": 10}})
+    assert walk["ok"] and walk["result"]["warnings"] == []

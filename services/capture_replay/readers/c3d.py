@@ -14,7 +14,7 @@ dropped; * = L or R):
     Knee*          *KNE        Ankle*  *ANK           Foot*      *TOE
 
 Units from POINT:UNITS (mm when absent); a body whose ankles-to-head distance is outside 0.3-3 m is
-refused as a unit fault (BODY_SIZE_M). Samples the C3D marks invalid (ezc3d gives NaN) are gaps:
+refused as a unit fault (shared.skeleton.BODY_SIZE_M). Samples the C3D marks invalid (ezc3d gives NaN) are gaps:
 the joints that need the marker are NOT_TRACKED in that frame and hold the nearest earlier valid
 position (the first valid one before it is seen), the way the Kinect SDK holds a lost joint;
 infinite values are rejected. Up is the axis from the pelvis to the head markers; the lab floor is
@@ -34,7 +34,7 @@ import numpy as np
 
 from services.capture_replay.readers.placement import Placement, dominant_axis, place_facing_sensor
 from shared.errors import RecordingError
-from shared.skeleton import JOINT_INDEX, N_JOINTS, SkeletonSequence, TrackingState
+from shared.skeleton import BODY_SIZE_M, JOINT_INDEX, N_JOINTS, SkeletonSequence, TrackingState
 
 UNIT_M = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 MARKERS = ("LFHD", "RFHD", "LBHD", "RBHD", "C7", "CLAV", "T10", "STRN", "LASI", "RASI") + tuple(
@@ -91,13 +91,10 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
     return {lab: data[:, i].T for i, lab in enumerate(labels)}, rate
 
 
-BODY_SIZE_M = (0.3, 3.0)
-"""A person's ankles-to-head distance lies in this range [m]: outside it POINT:UNITS is wrong (mm
-data labelled m made a 1.7 km person, replayed without a word: an empty skeleton panel, a robot fall)."""
-
-
 def _check_size(path: Path, joints: np.ndarray) -> None:
-    """Refuse a body of no human size (``BODY_SIZE_M``), naming the size and the likely unit fault."""
+    """Refuse a body of no human size (shared.skeleton.BODY_SIZE_M), naming the size and the likely unit
+    fault: C3D says its units, so outside that range POINT:UNITS is wrong (mm data labelled m made a
+    1.7 km person, replayed without a word: an empty skeleton panel, a robot fall)."""
     ankles = 0.5 * (joints[:, JOINT_INDEX["AnkleLeft"]] + joints[:, JOINT_INDEX["AnkleRight"]])
     size = float(np.nanmedian(np.linalg.norm(joints[:, JOINT_INDEX["Head"]] - ankles, axis=1)))
     lo, hi = BODY_SIZE_M
