@@ -119,8 +119,9 @@ def synth_run(path: str | Path, *, human_contacts: str = "scripted", similarity:
             origin = T0 + i / RATE_HZ
             fi = i if restart_at is None or i < restart_at else i - restart_at  # the frame index messages carry
             pts = clip.positions[i % len(clip.positions)]
+            made = origin if restart_at is None else origin + 1e-4  # capture-replay stamps a frame ~0.1 ms after its origin
             w.write("capture/skeleton", SkeletonFrame(
-                header=_header(SkeletonFrame.SCHEMA, i, origin, origin, "capture-replay/0"), body_id=1, frame_index=fi,
+                header=_header(SkeletonFrame.SCHEMA, i, made, origin, "capture-replay/0"), body_id=1, frame_index=fi,
                 positions_camera=tuple(pts.ravel().tolist()), tracking=("tracked",) * 25))
             lifted = human_contacts == "scripted" and 105 <= i < 198
             if human_contacts != "none":

@@ -209,6 +209,11 @@ def load_run(path: str | Path) -> RunLog:
     return RunLog(path, _unroll_passes(tracks))
 
 
+def _capture_stamps(h: Headers) -> np.ndarray:
+    """Each message's capture stamp: its origin, else (no origin recorded) its own stamp [s]."""
+    return np.where(np.isfinite(h.origin_s) & (h.origin_s > 0), h.origin_s, h.stamp_s)
+
+
 def _unroll_passes(tracks: dict[str, Track]) -> dict[str, Track]:
     """Frame indices made unique across restarts of the capture's numbering: a looped replay's passes
     (``mimic imitate --passes N``, ``mimic replay --loop``) or two recordings in one log each count
@@ -220,11 +225,12 @@ def _unroll_passes(tracks: dict[str, Track]) -> dict[str, Track]:
     sk = tracks["capture/skeleton"]
     if len(sk) < 2:
         return tracks
-    order = np.argsort(sk.headers.stamp_s, kind="stable")
+    captured = _capture_stamps(sk.headers)  # the same clock for the pass starts and every message (a frame's
+    order = np.argsort(captured, kind="stable")  # stamp is ~0.1 ms after its origin: mixed, a pass's first frame fell in the one before)
     restarts = np.flatnonzero(np.diff(sk.frame_index[order]) < 0) + 1
     if not len(restarts):
         return tracks
-    starts = sk.headers.stamp_s[order][restarts]
+    starts = captured[order][restarts]
     stride = int(sk.frame_index.max()) + 1
     out = {}
     for topic, track in tracks.items():
@@ -232,7 +238,6 @@ def _unroll_passes(tracks: dict[str, Track]) -> dict[str, Track]:
             out[topic] = track
             continue
         h = track.headers
-        stamps = np.where(np.isfinite(h.origin_s) & (h.origin_s > 0), h.origin_s, h.stamp_s)
-        passes = np.searchsorted(starts, stamps, side="right")
+        passes = np.searchsorted(starts, _capture_stamps(h), side="right")
         out[topic] = Track(topic, h, {**track.fields, "frame_index": track.frame_index + passes * stride})
     return out
