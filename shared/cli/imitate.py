@@ -27,6 +27,7 @@ if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
 import numpy as np  # noqa: E402
 import zenoh  # noqa: E402
 
+from services.capture_replay.noise import NoiseSettings  # noqa: E402
 from shared import codec  # noqa: E402
 from shared.cli.busclient import open_client, request  # noqa: E402
 from shared.cli.replay import add_noise_arguments, check_options, noise_options, noise_seed  # noqa: E402
@@ -206,7 +207,10 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     played = "" if window_frames == started["frames"] else \
         f"; playing {window_frames} frames ({started['window_s']:.2f} s) from {args.start:g} s"
     passes = f", {args.passes} passes" if args.passes > 1 else ""
-    print(f"{clip}: {started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz{played}{passes}", flush=True)
+    length = (f"{started['frames']} frames, {started['duration_s']:.2f} s at {started['rate_hz']:.1f} Hz"
+              if started["frames"] > 1 else "1 frame")  # one frame has no rate
+    noisy = f"; Kinect noise on (seed {body['seed']})" if body.get("noise") is not None else ""
+    print(f"{clip}: {length}{played}{passes}{noisy}", flush=True)
     for warning in started.get("warnings", ()):
         print(f"  warning: {warning}", flush=True)
     window = min(args.stop if args.stop is not None else np.inf, started["duration_s"]) - args.start
@@ -234,6 +238,8 @@ def imitate_clip(session: zenoh.Session, keys: Keys, rec: Recorder, args: argpar
     s = report.summary
     s["messages_logged"], s["balance_control"] = count, balance
     s["replay"] = {k: v for k, v in body.items() if k != "owner"}  # path, timing (speed, window, passes), noise, seed
+    if body.get("noise") is not None:  # the noise model as it ran: the values given and capture-replay's defaults
+        s["replay"]["noise"] = NoiseSettings.model_validate(body["noise"]).model_dump()
     s["mapping"] = _health(session, keys, "motion-mapping").get("detail", {}).get("mapping")  # method, upper_frame_blend, heading_window_s
     s["balance_control_this_clip"] = {k: balance[k] - before.get(k, 0) for k in _COUNTERS if isinstance(balance.get(k), int)}
     (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")

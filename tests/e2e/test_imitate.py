@@ -32,7 +32,9 @@ def test_one_command_imitates_a_clip_in_physics_and_writes_the_run_folder(tmp_pa
     s = json.loads((folder / "summary.json").read_text())
     assert s["frames"] >= 25, s["frames"]  # 1 s at 30 Hz = 31 frames; a few may be lost to a loaded machine
     assert s["falls"] == 0
-    assert s["replay"]["timing"]["stop_s"] == 1.0 and s["replay"]["noise"] == {} and s["replay"]["seed"] == 0  # what ran
+    assert s["replay"]["timing"]["stop_s"] == 1.0 and s["replay"]["seed"] == 0  # what ran, the noise model's values too
+    assert s["replay"]["noise"]["jitter_m"] == 0.006 and s["replay"]["noise"]["leap_rate"] == 0.005
+    assert "Kinect noise on (seed 0)" in proc.stdout
     lat = s["latency_ms"]
     for hop in ("capture_to_targets", "targets_to_command", "capture_to_command", "capture_to_similarity"):
         assert lat[hop]["count"] >= s["frames"] - 3 and 0 < lat[hop]["p50"] < 100, (hop, lat[hop])
