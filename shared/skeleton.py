@@ -175,13 +175,14 @@ class SkeletonSequence:
         return float(np.median(np.linalg.norm(self.joint("Head") - ankles, axis=1)))
 
     def plausibility_warnings(self) -> list[str]:
-        """What makes this recording look like no person in metres (wrong units, a broken export): all
-        joints at one point, or a body outside BODY_SIZE_M. Warnings, not errors: a crouching or partly
-        tracked person can be small."""
+        """What makes this recording look like no person in metres (wrong units, a broken export): the
+        head at the ankles (all joints at one point), a body outside BODY_SIZE_M from ankles to head, or
+        a joint farther than its upper bound from SpineBase (named by the file's frame number where the
+        reader kept it). Warnings, not errors: a crouching or partly tracked person can be small."""
         size = self.body_size_m()
         lo, hi = BODY_SIZE_M
         if size < 1e-6:
-            return ["every frame has the head at the ankles (all joints at one point?): the robot has nothing to follow"]
+            return ["in most frames the head is at the ankles (all joints at one point?): the robot has nothing to follow"]
         if not lo <= size <= hi:
             return [f"the body measures {size:.4g} m from ankles to head (a person: {lo}-{hi} m): wrong units?"]
         reach = np.linalg.norm(self.positions - self.positions[:, JOINT_INDEX["SpineBase"]][:, None], axis=2)  # (T, 25)
@@ -189,7 +190,9 @@ class SkeletonSequence:
         if len(far):
             f, j = far[0]
             n = len(np.unique(far[:, 0]))
-            return [f"frame {f}: {KINECT_JOINTS[j]} is {reach[f, j]:.4g} m from SpineBase (a person: < {hi} m); "
+            numbers = self.extras.get("frame_index")
+            frame = int(numbers[f]) if numbers is not None and len(numbers) == len(self) else int(f)
+            return [f"frame {frame}: {KINECT_JOINTS[j]} is {reach[f, j]:.4g} m from SpineBase (a person: < {hi} m); "
                     f"{n} such frame{'s' if n != 1 else ''}"]
         return []
 
