@@ -42,7 +42,8 @@ class CaptureReplay:
         owner plays while the owner's liveliness token lives."""
         seq = read_recording(options.path, body=options.body)
         schedule = ReplaySchedule(seq.times, options.timing, seq.source)  # an empty window is refused here, not failed in the replay
-        for warning in seq.plausibility_warnings():
+        warnings = seq.plausibility_warnings()  # a file that looks like no person in metres, replayed anyway
+        for warning in warnings:
             log.warning("%s: %s", seq.source, warning)
         stop = threading.Event()
         watch = self._watch_owner(options, stop) if options.owner else None  # refused here, the one playing plays on
@@ -53,7 +54,7 @@ class CaptureReplay:
         with self._lock:
             self._stop = stop
             self.finished.clear()
-            self._thread = threading.Thread(target=self._play, args=(seq, options, stop, watch), daemon=True, name="replay")
+            self._thread = threading.Thread(target=self._play, args=(seq, options, len(schedule), stop, watch), daemon=True, name="replay")
             self._current = options.replay_id
             self._thread.start()
         multi = Path(options.path).suffix.lower() in MULTI_BODY_READERS
@@ -66,7 +67,7 @@ class CaptureReplay:
                 # the file's other bodies and their frame counts (Kinect v2 gives a person tracked again a new id)
                 "other_bodies": {str(k): int(v) for k, v in bodies.items() if k != seq.body_id},
                 "instance": self.node.settings.instance,  # whose liveliness token `mimic replay` watches
-                "warnings": seq.plausibility_warnings()}  # a file that looks like no person in metres, replayed anyway
+                "warnings": warnings}
 
     def stop(self, replay_id: str | None = None) -> dict:
         """Stop the replay under way; with ``replay_id``, only if it is that one (a client stopping
@@ -104,9 +105,9 @@ class CaptureReplay:
                                "declare it before the request, or leave owner out")
         return watch
 
-    def _play(self, seq, options: ReplayOptions, stop: threading.Event, watch=None) -> None:
+    def _play(self, seq, options: ReplayOptions, window: int, stop: threading.Event, watch=None) -> None:
+        """Play ``seq`` (``window`` frames a pass) and report its status; runs on the replay thread."""
         timing = options.timing
-        window = len(ReplaySchedule(seq.times, timing, seq.source))
         total = window if not timing.loop else 0 if timing.passes is None else window * timing.passes
         self._status(options, "started", 0, total, f"{len(seq)} frames at {seq.rate_hz:.1f} Hz from {seq.source}")
         last_status = time.monotonic()

@@ -91,12 +91,11 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], float]:
     return {lab: data[:, i].T for i, lab in enumerate(labels)}, rate
 
 
-def _check_size(path: Path, joints: np.ndarray) -> None:
+def _check_size(path: Path, seq: SkeletonSequence) -> None:
     """Refuse a body of no human size (shared.skeleton.BODY_SIZE_M), naming the size and the likely unit
     fault: C3D says its units, so outside that range POINT:UNITS is wrong (mm data labelled m made a
     1.7 km person, replayed without a word: an empty skeleton panel, a robot fall)."""
-    ankles = 0.5 * (joints[:, JOINT_INDEX["AnkleLeft"]] + joints[:, JOINT_INDEX["AnkleRight"]])
-    size = float(np.nanmedian(np.linalg.norm(joints[:, JOINT_INDEX["Head"]] - ankles, axis=1)))
+    size = seq.body_size_m()
     lo, hi = BODY_SIZE_M
     if not lo <= size <= hi:
         hint = "millimetres labelled m?" if size > hi else "metres labelled mm?"
@@ -172,7 +171,6 @@ def read_c3d(path: str | Path, *, placement: Placement = Placement()) -> Skeleto
         held = np.maximum.accumulate(np.where(gap[:, j], 0, np.arange(len(gap))))
         held[: valid[0]] = valid[0]
         joints[:, j] = joints[held, j]
-    _check_size(path, joints)
     up = dominant_axis(np.mean(joints[:, JOINT_INDEX["Head"]] - joints[:, JOINT_INDEX["SpineBase"]], axis=0))
     placed = place_facing_sensor(joints, up, 0.0, placement, str(path))
     t = len(joints)
@@ -186,5 +184,6 @@ def read_c3d(path: str | Path, *, placement: Placement = Placement()) -> Skeleto
         hand_right_confidence=np.zeros(t, dtype=np.int8),
         source=str(path),
     )
+    _check_size(path, seq)  # placing the body turns and moves it: its size is the file's
     seq.extras.update({"format": "c3d", "marker_set": "Plug-in Gait full body"})
     return seq
