@@ -71,10 +71,18 @@ class BalanceSettings:
     leg_blend_s: when the legs go back to imitating (single support reached, back in double
     support) their target rates and weights ramp up over this time [s]: a leg that snapped back to
     its target at full rate rocks the support foot onto an edge in physics;
-    walk_arm_speed: cap [rad/s] on the arms' target rates while walking (the ZMP gait models a
-    point mass: arms swung at full speed while walking toppled the NAO in the dance_a clip; 3.0
-    raised WBF by 0.01-0.03 on kick, punch and dance_a with the torso tilt on, but without it fell
-    on dance_a at noise seeds 0, 1 and 2, scripts/bench_imitation_inprocess.py);
+    walk_arm_speed: cap [rad/s] on the arms' target rates while walking, None: none beyond the
+    QP's joint bounds (qp.upper_velocity_scale of the vendor speeds: 2.9-3.3 rad/s at the shoulders
+    and elbows). The ZMP gait models a point mass, and arms swung at full speed while walking once
+    toppled the NAO in the dance_a clip, so the cap was 2.0. Since the ankle-reach bound
+    (ankle_torque_share) and the landing settle, None has fallen in none of 39 clip runs
+    (scripts/bench_imitation_inprocess.py --no-bypass: the four clips at noise seeds 0-2 with the
+    torso tilt on and off, walk at speeds 0.25, 0.3 and 0.4, kick, punch and dance_a at 0.5 and
+    0.25), with the same least physical CoM margins at speed 1 (dance_a at 0.5: -28 -> -7 mm).
+    Against 2.0 at speed 1, all frames: WBF kick +.007-.010, punch +.008-.015, dance_a
+    +.003-.010, LLF +.005-.010; double support: punch +.013-.039, kick +.007-.009, dance_a
+    -.007-.016 (its arms chase targets that cross the shoulders' unreachable back); single support
+    +.011-.031; walk unchanged (its arms are slow);
     walk_settle_s: a queued walk starts once the robot has stood in double support this long [s]
     (a walk started in the period the free foot touched down toppled the NAO in the punch clip).
     walk_queue_max: walks kept waiting behind the one under way. A command that arrives while the
@@ -202,7 +210,7 @@ class BalanceSettings:
     hold_leg_weight: float = 0.2
     place_leg_weight: float = 0.1
     leg_blend_s: float = 2.0
-    walk_arm_speed: float = 2.0
+    walk_arm_speed: float | None = None
     walk_settle_s: float = 0.3
     walk_queue_max: int = 4
     walk_stop: str = "single"
@@ -232,7 +240,7 @@ class BalanceSettings:
             raise ModelError(f"BalanceSettings: foot_speed_max and foot_rate_max must be > 0, got {self.foot_speed_max}, {self.foot_rate_max}")
         if not (0 < self.target_gain <= 1 and 0 < self.foot_gain <= 1 and 0 < self.task_gain <= 1):
             raise ModelError("BalanceSettings: target_gain, foot_gain and task_gain must lie in (0, 1]")
-        if not self.walk_arm_speed > 0:
+        if self.walk_arm_speed is not None and not self.walk_arm_speed > 0:
             raise ModelError(f"BalanceSettings: walk_arm_speed must be > 0 [rad/s], got {self.walk_arm_speed}")
         if self.walk_stop not in WALK_STOPS:
             raise ModelError(f"BalanceSettings: walk_stop must be one of {WALK_STOPS}, got {self.walk_stop!r}")
@@ -794,7 +802,8 @@ class BalanceController:
         rates = qp.target_rates(self.targets, s.target_gain)
         rates[self._legs] *= self._leg_blend
         if plan.phase == Phase.WALK:
-            rates[self._arms] = np.clip(rates[self._arms], -s.walk_arm_speed, s.walk_arm_speed)
+            if s.walk_arm_speed is not None:
+                rates[self._arms] = np.clip(rates[self._arms], -s.walk_arm_speed, s.walk_arm_speed)
             rates[self._knees] = qp.target_rates(self._stand, s.target_gain)[self._knees]
         side = self.machine.side if plan.phase not in (Phase.DOUBLE, Phase.WALK) else None
         if side is not None:  # on (or shifting onto) one leg: its knee bent at least as in the stand pose

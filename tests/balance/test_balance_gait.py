@@ -133,11 +133,11 @@ def test_state_machine_lifts_only_after_the_com_is_over_the_support_foot_and_lan
 
 
 def test_arms_follow_their_targets_at_most_walk_arm_speed_while_walking_and_at_full_rate_otherwise() -> None:
-    """Arms swung at full rate during a ZMP walk toppled the NAO (dance_a clip); standing, they must not be slowed."""
+    """A cap on the arms during a ZMP walk (BalanceSettings.walk_arm_speed) binds while walking only."""
     from services.balance_control.controller import ARM_JOINTS, BalanceSettings
     from shared.robots.nao import NAO_JOINTS, stand_pose
 
-    settings = BalanceSettings()
+    settings = BalanceSettings(walk_arm_speed=1.0)
     goal = {**stand_pose(), "LShoulderPitch": -1.0, "RShoulderPitch": -1.0, "LElbowRoll": -1.4}
     arms = [NAO_JOINTS.index(n) for n in ARM_JOINTS]
 
@@ -157,6 +157,8 @@ def test_arms_follow_their_targets_at_most_walk_arm_speed_while_walking_and_at_f
     assert np.abs(rates).max() >= settings.walk_arm_speed - 1e-6, "the cap should bind for these targets"
     standing = arm_rates(BalanceController(settings), None)
     assert np.abs(standing).max() > 1.5 * settings.walk_arm_speed
+    uncapped = arm_rates(BalanceController(BalanceSettings()), WalkCommand(0.1, 0.0, 0.0))  # the default: no cap
+    np.testing.assert_allclose(np.abs(uncapped).max(), np.abs(standing).max(), rtol=1e-9)
 
 
 def test_footstep_limits_hold_in_the_turning_heading_frame() -> None:
