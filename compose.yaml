@@ -11,7 +11,7 @@
 # engine the two routers do not both claim 7447); the control router on 7447.
 #
 # Probe from any machine that reaches a router:
-#   zenoh --connect tcp/<control-pc>:7447 liveliness get -k 'mimic/service/**'
+#   zenoh --mode client --connect tcp/<control-pc>:7447 liveliness get -k 'mimic/service/**'
 #
 # Real-time scheduling: the routers, motion-mapping, balance-control, the simulations and
 # trajectory-planning ask for SCHED_FIFO (their realtime_priority setting, shared/realtime.py), which
@@ -75,6 +75,7 @@ services:
     <<: *control
     command: ["python", "-m", "services.capture_replay"]
     volumes: ["${MIMIC_RECORDINGS:-./recordings}:/recordings:ro"]
+    environment: {<<: *control-env, MIMIC_RECORDINGS_DIR: /recordings}  # `mimic replay walk.bvh` reads /recordings/walk.bvh
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "capture-replay"]}
 
   motion-mapping:

@@ -214,7 +214,7 @@ class Node:
         self._out: Counter[str] = Counter()
         self._rejected: Counter[str] = Counter()
         self._rejections: deque[str] = deque(maxlen=_REJECTIONS_KEPT)
-        self._reject_log: dict[str, tuple[float, int]] = {}  # per key: when last logged, rejections since
+        self._reject_log: dict[str, tuple[float, int, str]] = {}  # per key: when last logged, rejections since, the last reason
         self._last_error: str | None = None
         self._stop = threading.Event()
         self._closers: list[Callable[[], None]] = []
@@ -238,17 +238,31 @@ class Node:
     def reject(self, key: str, reason: str) -> None:
         """Count a rejected input and keep its reason (the service goes on). Logged at most once per
         REJECT_LOG_S per key, with the number of rejections since the last line: a 100 Hz source of
-        garbage would otherwise flood the log; health counts every one."""
+        garbage would otherwise flood the log; health counts every one. Rejections held back are
+        reported by ``flush_rejections`` (``wait`` calls it every REJECT_LOG_S, ``close`` at the end)."""
         now = time.monotonic()
         with self._lock:
             self._rejected[key] += 1
             self._rejections.append(f"{key}: {reason}")
-            last, quiet = self._reject_log.get(key, (-math.inf, 0))
+            last, quiet, _ = self._reject_log.get(key, (-math.inf, 0, ""))
             speak = now - last >= REJECT_LOG_S
-            self._reject_log[key] = (now, 0) if speak else (last, quiet + 1)
+            self._reject_log[key] = (now, 0, reason) if speak else (last, quiet + 1, reason)
         if speak:
             more = f" ({quiet} more rejected since the last report)" if quiet else ""
             log.warning("rejected on %s: %s%s", key, reason, more)
+
+    def flush_rejections(self, due_only: bool = False) -> None:
+        """Log the rejections ``reject`` held back (a burst's tail would otherwise reach health only):
+        per key, how many and the last reason; ``due_only``: only keys last logged REJECT_LOG_S ago."""
+        now = time.monotonic()
+        lines = []
+        with self._lock:
+            for key, (last, quiet, reason) in self._reject_log.items():
+                if quiet and (not due_only or now - last >= REJECT_LOG_S):
+                    self._reject_log[key] = (now, 0, reason)
+                    lines.append((key, quiet, reason))
+        for key, quiet, reason in lines:
+            log.warning("rejected on %s: %d more since the last report, the last: %s", key, quiet, reason)
 
     def error(self, what: str) -> None:
         """Record a fault of the service itself (reported as last_error, status degraded)."""
@@ -388,8 +402,16 @@ class Node:
     def wait(self, timeout: float | None = None) -> bool:
         """Block until stopped (signal or stop()); returns True if stopped. In slices
         (``lifeline.wait_interruptibly``): waiting whole, a service whose SIGTERM the kernel gave to one
-        of zenoh's threads sometimes never stopped (2 of 7 tries with its router killed at the same moment)."""
-        return wait_interruptibly(self._stop, timeout)
+        of zenoh's threads sometimes never stopped (2 of 7 tries with its router killed at the same moment).
+        Every REJECT_LOG_S it logs the rejections held back (flush_rejections)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = REJECT_LOG_S if deadline is None else min(REJECT_LOG_S, max(0.0, deadline - time.monotonic()))
+            if wait_interruptibly(self._stop, left):
+                return True
+            self.flush_rejections(due_only=True)
+            if deadline is not None and time.monotonic() >= deadline:
+                return False
 
     def handle_signals(self) -> None:
         """SIGINT/SIGTERM stop the node cleanly (main thread only)."""
@@ -399,6 +421,7 @@ class Node:
     def close(self) -> None:
         self.status = "stopping"
         self._stop.set()
+        self.flush_rejections()
         for close in reversed(self._closers):
             try:
                 close()

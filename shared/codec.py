@@ -313,7 +313,9 @@ def decode_any(payload: bytes) -> Message:
     """Decode a payload as whatever registered message its header names."""
     obj = unpack(payload)
     header = obj.get("header")
-    name = header.get("schema_name") if isinstance(header, dict) else None
+    if not isinstance(header, dict):
+        raise DecodeError("message has no header map (a mimic message is a map with a header naming its schema)")
+    name = header.get("schema_name")
     if name not in MESSAGES:
         raise DecodeError(f"unknown schema {name!r}; known: {', '.join(sorted(MESSAGES))}")
     return codec_of(MESSAGES[name]).validate(obj)

@@ -44,12 +44,18 @@ def reason(exc: Exception, limit: int = 3, whole: str = "(value)") -> str:
     if not callable(errors) or not hasattr(exc, "error_count"):
         return str(exc)
     parts = []
-    for err in exc.errors(include_url=False)[:limit]:
+    found = exc.errors(include_url=False)
+    # pydantic-core counts a sequence's length over its valid items only: a NaN in a 75-float array
+    # also reads "should have at least 75 items ..., not 74"; that clause follows from the item's
+    item_locs = [tuple(e["loc"]) for e in found]
+    found = [e for e in found if not (e["type"] in ("too_short", "too_long") and any(
+        len(other) > len(e["loc"]) and other[:len(e["loc"])] == tuple(e["loc"]) for other in item_locs))]
+    for err in found[:limit]:
         where = ".".join(str(p) for p in err["loc"]) or whole
         got = err.get("input")
         shown = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {_shown(got)})"
         parts.append(f"{where}: {err['msg']}{shown}")
-    more = exc.error_count() - len(parts)
+    more = len(found) - len(parts)
     return "; ".join(parts) + (f" (+{more} more)" if more > 0 else "")
 
 

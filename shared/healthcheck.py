@@ -8,9 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-import zenoh
-
-from shared.bus import zenoh_config
+from shared.cli.busclient import NoRouter, open_client
 from shared.keys import Keys
 from shared.settings import ServiceSettings
 
@@ -21,7 +19,12 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m shared.healthcheck <service>", file=sys.stderr)
         return 2
     settings = ServiceSettings(instance="healthcheck")
-    with zenoh.open(zenoh_config(settings.router)) as session:
+    try:
+        session = open_client(settings.router)
+    except NoRouter as exc:  # one line for `docker inspect`'s health log, not a traceback
+        print(f"{args[0]}: {exc}", file=sys.stderr)
+        return 1
+    with session:
         for reply in session.get(Keys(settings.root).service_health(args[0]), timeout=3):
             if reply.ok:
                 health = json.loads(reply.ok.payload.to_bytes())

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from shared.errors import MimicError
 from shared.lifeline import child_env
 from shared.router import endpoint_in_use, wait_for_endpoint
+from shared.settings import EXIT_CONFIG
 from shared.stack import Launch
 
 log = logging.getLogger("mimic.up")
@@ -34,6 +35,16 @@ class EndpointInUse(MimicError):
         self.endpoint = endpoint
 
 
+def exit_text(code: int) -> str:
+    """'exited with 1', or 'was killed by SIGKILL' for a negative Popen return code."""
+    if code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with {code}"
+
+
 @dataclass
 class Child:
     name: str
@@ -43,6 +54,7 @@ class Child:
     restarts: int = 0
     next_start: float = 0.0
     failures: int = field(default=0)
+    given_up: bool = False  # exited with EXIT_CONFIG: its settings are invalid, a restart fails the same way
 
 
 class Supervisor:
@@ -88,6 +100,8 @@ class Supervisor:
         """Restart children that died, after their backoff."""
         now = time.monotonic()
         for child in self.children:
+            if child.given_up:
+                continue
             if child.proc is None:
                 if now >= child.next_start:
                     self._spawn(child)
@@ -97,12 +111,17 @@ class Supervisor:
                 if now - child.started > STABLE_AFTER_S:
                     child.failures = 0
                 continue
+            child.proc = None
+            if code == EXIT_CONFIG:
+                child.given_up = True
+                log.error("%s has invalid settings (its message is above); not restarted: fix them and start it "
+                          "with `mimic up --no-router --only %s`", child.name, child.name)
+                continue
             delay = BACKOFF_S[min(child.failures, len(BACKOFF_S) - 1)]
             child.failures += 1
             child.restarts += 1
-            child.proc = None
             child.next_start = now + delay
-            log.warning("%s exited with %s; restarting in %.0f s (restart %d)", child.name, code, delay, child.restarts)
+            log.warning("%s %s; restarting in %.0f s (restart %d)", child.name, exit_text(code), delay, child.restarts)
 
     def run(self) -> None:
         """Start everything and supervise until SIGINT/SIGTERM/SIGHUP (a closed terminal, a dropped ssh

@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
         log.error("cannot listen on %s: %s", ", ".join(listen), str(exc).split(" at /", 1)[0])
         raise SystemExit(1) from None
     with session:
-        log.info("zenoh router listening on %s%s (%s %d)", ", ".join(listen), f", connected to {args.connect}" if args.connect else "",
+        log.info("zenoh router listening on %s%s (%s %d)", ", ".join(listen), f", connecting to {args.connect} (retried until they answer)" if args.connect else "",
                  scheduling["policy"], scheduling["priority"])
         wait_interruptibly(stop)  # a signal given to one of zenoh's threads still stops it
     log.info("router stopped")

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import os
 import socket
+import sys
 from typing import Any, Literal, TypeVar
 
-from pydantic import Field
+from pydantic import Field, ValidationError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 S = TypeVar("S", bound="ServiceSettings")
+
+#: exit status of a service whose settings are invalid (sysexits' EX_CONFIG): ``mimic up`` does not
+#: restart it, since it would fail the same way every time
+EXIT_CONFIG = 78
 
 
 def default_instance() -> str:
@@ -24,6 +29,21 @@ def realtime_priority(default: int) -> Any:
         default, ge=0, le=99, description="SCHED_FIFO priority of the service's threads (0: the normal scheduler); "
         "needs CAP_SYS_NICE or an rtprio limit, else one warning and the normal scheduler (shared.realtime)"
     )
+
+
+def settings_reason(exc: ValidationError) -> str:
+    """shared.errors.reason with each setting named as its flag and its env variable."""
+    parts = []
+    for err in exc.errors(include_url=False):
+        loc = [str(p) for p in err["loc"]]
+        if loc:
+            head = loc[0]
+            loc[0] = f"--{head.replace('_', '-')} / MIMIC_{head.upper()}"
+        where = ".".join(loc) or "(settings)"
+        shown = repr(err.get("input"))
+        got = "" if err["type"] == "missing" else f" (got {shown if len(shown) <= 60 else shown[:57] + '...'})"
+        parts.append(f"{where}: {err['msg']}{got}")
+    return "; ".join(parts)
 
 
 class ServiceSettings(BaseSettings):
@@ -42,6 +62,13 @@ class ServiceSettings(BaseSettings):
 
     @classmethod
     def from_cli(cls: type[S], argv: list[str] | None = None) -> S:
-        """Settings from CLI flags (``--speed-factor 2``) over env (``MIMIC_SPEED_FACTOR``) over defaults."""
+        """Settings from CLI flags (``--speed-factor 2``) over env (``MIMIC_SPEED_FACTOR``) over defaults.
+
+        An invalid value is one line on stderr (which setting, what is wrong, the value) and exit
+        ``EXIT_CONFIG``, not a traceback; an unknown flag is argparse's usage error (exit 2)."""
         prog = f"python -m {cls.__module__.removesuffix('.contract')}"  # how a service is run, not where its settings live
-        return cls(_cli_parse_args=argv if argv is not None else True, _cli_prog_name=prog)
+        try:
+            return cls(_cli_parse_args=argv if argv is not None else True, _cli_prog_name=prog)
+        except ValidationError as exc:
+            print(f"{prog}: invalid settings: {settings_reason(exc)}", file=sys.stderr)
+            raise SystemExit(EXIT_CONFIG) from None

@@ -28,14 +28,16 @@ def _model_for_key(key: str) -> type[Message]:
 
 
 def decoder(key: str, value: bytes) -> str:
-    """Payload bytes -> one line of JSON."""
+    """Payload bytes -> one line of JSON. A payload that is no mimic message and no JSON (garbage on
+    a topic, the thing a probe is often looking for) is one line too, ``{"undecodable": reason,
+    "bytes": n}``: raised, zenoh-cli printed a traceback per sample."""
     try:
         return codec.to_json(codec.decode_any(value))
     except DecodeError as exc:
         try:
             return json.dumps(json.loads(value))  # health/schema replies are JSON already
         except (UnicodeDecodeError, json.JSONDecodeError):
-            raise exc from None
+            return json.dumps({"undecodable": str(exc), "bytes": len(value)})
 
 
 def encoder(key: str, value: str) -> bytes:

@@ -45,7 +45,7 @@ from services.balance_control.controller import BalanceController, BalanceSettin
 from services.balance_control.footsteps import WalkCommand
 from services.balance_control.qp import save_problem
 from shared.bus import Node
-from shared.errors import MimicError, ModelError
+from shared.errors import MimicError, ModelError, RequestError
 from shared.messages import JointTargets, LocomotionCommand, RobotState, SupportMode
 from shared.robots.nao import NAO_JOINTS
 from shared.service import service_node
@@ -137,7 +137,14 @@ class BalanceControl:
             self._state = (time.monotonic(), message)
 
     def reset(self, body: dict) -> dict:
-        """The ``reset`` request: forget inputs, pause commands, re-initialise from the next state."""
+        """The ``reset`` request (no body): forget inputs, pause commands, re-initialise from the next state.
+
+        Raises:
+            RequestError: the body has fields (this reset takes none; the simulation's takes a keyframe).
+        """
+        if body:
+            raise RequestError(f"balance-control's reset takes no fields (it re-initialises from the next robot state; "
+                               f"the simulation's reset takes the pose); got {sorted(body)}")
         with self._lock:
             self._reinit_after = time.monotonic() + self.settings.reset_settle_s
             self._targets, self._targets_new, self._mode, self._walk = None, False, "double", []

@@ -47,6 +47,9 @@ class Settings(ServiceSettings):
     seed: int = Field(0, description="noise seed")
     body: int | None = Field(None, description="NTU: bodyID to replay")
     exit_when_done: bool = Field(False, description="exit after the --file replay ends")
+    recordings_dir: str | None = Field(
+        None, description="a relative recording path in a request is read from this folder (compose: /recordings, "
+        "where MIMIC_RECORDINGS is mounted); None: from the service's working directory")
 
     def startup_replay(self) -> ReplayOptions | None:
         if self.file is None:

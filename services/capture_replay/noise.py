@@ -29,7 +29,7 @@ from shared.skeleton import N_JOINTS, SkeletonSequence, TrackingState
 class NoiseSettings(BaseModel):
     """Parameters of the Kinect noise model (defaults: the 6 mm / 0.5 % of the balance issue)."""
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)  # a misspelt option is refused, not ignored
 
     jitter_m: float = Field(0.006, ge=0.0, le=0.1, description="std of per-coordinate Gaussian jitter [m]")
     leap_rate: float = Field(0.005, ge=0.0, le=1.0, description="probability per frame of one leaping joint")

@@ -10,11 +10,11 @@ from pathlib import Path
 import zenoh
 
 from services.capture_replay.contract import CONTRACT, ReplayOptions, Settings
-from services.capture_replay.readers import MULTI_BODY_READERS, read_recording
+from services.capture_replay.readers import MULTI_BODY_READERS, available_clips, read_recording
 from services.capture_replay.replayer import Emission, replay
 from services.capture_replay.timing import ReplaySchedule
 from shared.bus import Node
-from shared.errors import MimicError, RequestError, reason
+from shared.errors import MimicError, RecordingError, RequestError, reason
 from shared.messages.skeleton import confidence_name, hand_state_name, tracking_name
 from shared.service import service_node
 
@@ -40,7 +40,7 @@ class CaptureReplay:
     def start(self, options: ReplayOptions) -> dict:
         """Read the recording (errors go back to the caller) and start playing it; a replay with an
         owner plays while the owner's liveliness token lives."""
-        seq = read_recording(options.path, body=options.body)
+        seq = read_recording(self.locate(options.path), body=options.body)
         schedule = ReplaySchedule(seq.times, options.timing, seq.source)  # an empty window is refused here, not failed in the replay
         warnings = seq.plausibility_warnings()  # a file that looks like no person in metres, replayed anyway
         for warning in warnings:
@@ -68,6 +68,29 @@ class CaptureReplay:
                 "other_bodies": {str(k): int(v) for k, v in bodies.items() if k != seq.body_id},
                 "instance": self.node.settings.instance,  # whose liveliness token `mimic replay` watches
                 "warnings": warnings}
+
+    def locate(self, path: str) -> str:
+        """Where this service reads ``path``: a relative path in Settings.recordings_dir when one is set
+        (the container's /recordings), else as given; installed clip names stay names.
+
+        Raises:
+            RecordingError: with recordings_dir set, an absolute path that is not there (a client on
+                another filesystem, e.g. `mimic replay` beside a compose deployment, sent its own path).
+        """
+        folder = getattr(self.node.settings, "recordings_dir", None)
+        if folder is None or path.startswith("deepmimic:"):
+            return path
+        p = Path(path)
+        if p.is_absolute():
+            if not p.exists():
+                raise RecordingError(path, "file", f"no such file where capture-replay ({self.node.settings.instance}) runs; it "
+                                     f"reads recordings from {folder} (compose mounts MIMIC_RECORDINGS there, default "
+                                     f"./recordings): name the file relative to that folder, e.g. `mimic replay {p.name}`")
+            return path
+        inside = Path(folder) / p
+        if not inside.exists() and path.split(":", 1)[0] in available_clips():
+            return path  # an installed clip's bare name ('walk', 'walk:cycles=3')
+        return str(inside)
 
     def stop(self, replay_id: str | None = None) -> dict:
         """Stop the replay under way; with ``replay_id``, only if it is that one (a client stopping
@@ -174,6 +197,8 @@ def main(settings: Settings) -> None:
 
         node.request("replay", on_replay)
         def on_stop(body: dict) -> dict:
+            if unknown := sorted(set(body) - {"replay_id"}):  # a misspelt replay_id must not stop someone else's replay
+                raise RequestError(f"stop takes only replay_id (or nothing: the replay under way); unknown {unknown}")
             replay_id = body.get("replay_id")
             if replay_id is not None and not isinstance(replay_id, str):
                 raise RequestError(f"replay_id must be a string, got {replay_id!r}")

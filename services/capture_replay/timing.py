@@ -19,7 +19,7 @@ from shared.errors import RecordingError
 class ReplayTiming(BaseModel):
     """How to replay: speed factor, loop, and the window of the recording to play [s from its first frame]."""
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)  # a misspelt option is refused, not ignored
 
     speed: float = Field(1.0, gt=0.0, le=100.0, description="playback speed factor (2 = twice as fast)")
     loop: bool = Field(False, description="start again after the last frame of the window")

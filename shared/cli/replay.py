@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import queue
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -126,7 +127,9 @@ def run(args: argparse.Namespace) -> int:
             left = ", ".join(f"body {k} ({n} frame{'s' if n != 1 else ''})" for k, n in others.items())
             print(f"  not replayed: {left}; --body ID replays another")
         if args.no_wait:
-            print(f"  it plays on its own; stop it with: zenoh --connect {args.router} get -s "
+            venv_zenoh = Path(sys.executable).parent / "zenoh"  # the venv's, whether or not the venv is activated
+            zenoh_cmd = str(venv_zenoh) if venv_zenoh.exists() else "zenoh"
+            print(f"  it plays on its own; stop it with: {zenoh_cmd} --mode client --connect {args.router} get -s "
                   f"'{keys.service_request('capture-replay', 'stop')}' --encoder text --decoder text -v '{{\"replay_id\": \"{result['replay_id']}\"}}'")
             return 0
         try:

@@ -365,3 +365,29 @@ def test_rejections_are_all_counted_but_logged_at_most_once_per_interval(router,
     finally:
         node.close()
         s.close()
+
+
+def test_the_tail_of_a_burst_of_rejections_is_logged_by_the_waiting_main_thread_and_at_close(router, caplog, monkeypatch):
+    """A burst that stops: its held-back count reaches the log within an interval (Node.wait), not only health."""
+    import logging
+
+    import shared.bus
+
+    monkeypatch.setattr(shared.bus, "REJECT_LOG_S", 0.3)
+    s, node = _node(router)
+    try:
+        with caplog.at_level(logging.WARNING, logger=shared.bus.log.name):
+            for k in range(20):
+                node.reject("mimic/nao/walk", f"garbage {k}")
+            assert node.wait(0.7) is False  # not stopped: it waited, and logged what it held back
+            node.reject("mimic/nao/mode", "wrong schema")
+            node.reject("mimic/nao/mode", "wrong version")
+            node.close()  # the rest at the end
+        lines = [r.getMessage() for r in caplog.records if "rejected on" in r.getMessage()]
+        assert lines == ["rejected on mimic/nao/walk: garbage 0",
+                         "rejected on mimic/nao/walk: 19 more since the last report, the last: garbage 19",
+                         "rejected on mimic/nao/mode: wrong schema",
+                         "rejected on mimic/nao/mode: 1 more since the last report, the last: wrong version"], lines
+    finally:
+        node.close()
+        s.close()

@@ -250,3 +250,20 @@ def test_reason_puts_a_validation_error_on_one_line_with_the_field_and_value():
     text = reason(err.value)
     assert "\n" not in text and "timing.speed" in text and "(+" in text and "more)" in text, text
     assert reason(ValueError("plain words")) == "plain words"
+
+
+def test_a_nan_in_a_fixed_length_array_is_one_fault_not_also_a_short_array():
+    """pydantic-core counts the valid items only (74 of 75); the length clause follows from the NaN's."""
+    from pydantic import ValidationError
+
+    from shared.errors import reason
+
+    obj = SAMPLES["mimic.SkeletonFrame"].model_dump(mode="python")
+    obj["positions_camera"] = obj["positions_camera"][:4] + (float("nan"),) + obj["positions_camera"][5:]
+    with pytest.raises(ValidationError) as err:
+        SkeletonFrame.model_validate(obj)
+    assert reason(err.value) == "positions_camera.4: Input should be a finite number (got nan)"
+    obj["positions_camera"] = SAMPLES["mimic.SkeletonFrame"].positions_camera[:74]  # 74 numbers: the length is the fault
+    with pytest.raises(ValidationError) as err:
+        SkeletonFrame.model_validate(obj)
+    assert reason(err.value).startswith("positions_camera: Tuple should have at least 75 items"), reason(err.value)

@@ -51,6 +51,18 @@ def test_decoder_passes_json_replies_through():
     assert json.loads(zenoh_plugin.decoder("mimic/service/a/health", b'{"status": "ok"}')) == {"status": "ok"}
 
 
+def test_decoder_prints_garbage_as_one_line_saying_why():
+    """zenoh-cli printed a traceback per sample the decoder raised on; a probe looking for garbage sees it as JSON."""
+    import msgpack
+
+    garbage = json.loads(zenoh_plugin.decoder("mimic/capture/skeleton", b"\x01garbage\xff"))
+    assert garbage["bytes"] == 9 and garbage["undecodable"].startswith("not a msgpack payload"), garbage
+    no_header = json.loads(zenoh_plugin.decoder("mimic/nao/mode", msgpack.packb({"mode": "double"})))
+    assert no_header["undecodable"].startswith("message has no header map"), no_header
+    unknown = json.loads(zenoh_plugin.decoder("mimic/nao/mode", msgpack.packb({"header": {"schema_name": "x.Y"}})))
+    assert unknown["undecodable"].startswith("unknown schema 'x.Y'"), unknown
+
+
 def test_encoder_builds_a_valid_goal_from_json_without_header():
     payload = zenoh_plugin.encoder("mimic/jaco2/goal", json.dumps({"goal_id": "g", "position_base": [0.4, 0.1, 0.3]}))
     goal = codec.decode(payload, ReachGoal)

@@ -231,6 +231,43 @@ def test_a_service_with_no_router_says_so_in_one_line_and_exits_1():
     assert f"no zenoh router at {endpoint}" in done.stderr and "Traceback" not in done.stderr, done.stderr
 
 
+def test_a_service_with_invalid_settings_names_them_in_one_line_and_exits_with_ex_config():
+    """A bad value from a flag or the environment: the flag and the env name, what is wrong and the
+    value, no traceback, exit EXIT_CONFIG (so mimic up does not restart it)."""
+    from shared.settings import EXIT_CONFIG
+
+    done = subprocess.run([sys.executable, "-m", "services.motion_mapping", "--realtime-priority", "500"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120, env={**os.environ, "MIMIC_METHOD": "bogus"})
+    assert done.returncode == EXIT_CONFIG, done
+    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "--realtime-priority / MIMIC_REALTIME_PRIORITY: Input should be less than or equal to 99 (got '500')" in done.stderr
+    assert "--method / MIMIC_METHOD: Input should be 'ga_lvvj' or 'euler' (got 'bogus')" in done.stderr
+
+
+def test_the_supervisor_restarts_a_crashed_child_but_not_one_with_invalid_settings(caplog):
+    from shared.launcher import Child, Supervisor
+    from shared.settings import EXIT_CONFIG
+
+    sup = Supervisor(f"tcp/127.0.0.1:{free_port()}")
+    crash = Child("crashes", [sys.executable, "-c", "raise SystemExit(1)"])
+    config = Child("bad-settings", [sys.executable, "-c", f"raise SystemExit({EXIT_CONFIG})"])
+    killed = Child("killed", [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"])
+    sup.children += [crash, config, killed]
+    with caplog.at_level("INFO", logger="mimic.up"):
+        sup.start()
+        for c in sup.children:
+            c.proc.wait(30)
+        sup.poll()
+        assert (crash.restarts, crash.proc, config.restarts, config.proc, config.given_up) == (1, None, 0, None, True)
+        crash.next_start = killed.next_start = 0.0
+        sup.poll()  # the crashed and the killed one start again, the misconfigured one does not
+        assert crash.proc is not None and killed.proc is not None and config.proc is None
+        sup.stop()
+    text = caplog.text
+    assert "crashes exited with 1; restarting in 1 s" in text and "killed was killed by SIGKILL; restarting" in text, text
+    assert "bad-settings has invalid settings" in text and "not restarted" in text, text
+
+
 def test_replay_and_imitate_refuse_invalid_options_before_any_bus_traffic():
     """No router at the endpoint: the options' fault is named first (one line, exit 2), so a user
     learns what is wrong without starting a stack (imitate would start a private one)."""
@@ -329,3 +366,21 @@ def test_mimic_up_refuses_a_service_name_it_would_not_start():
                            "--no-router", "--router", f"tcp/127.0.0.1:{free_port()}"], cwd=ROOT,
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "policy-inference is a training-host service" in done.stdout, done.stdout + done.stderr
+
+
+def test_the_container_healthcheck_passes_on_a_running_service_and_fails_in_one_line_without_a_router(router, session, start_service):
+    """compose's healthcheck (`python -m shared.healthcheck <service>`): 0 with the service's health JSON
+    on stdout; no router: exit 1 and one line (docker keeps it in the health log), no traceback."""
+    import json
+
+    start_service("services.capture_replay", "capture-replay")
+    ok = subprocess.run([sys.executable, "-m", "shared.healthcheck", "capture-replay"], cwd=ROOT, capture_output=True,
+                        text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": router})
+    assert ok.returncode == 0 and json.loads(ok.stdout)["status"] == "ok", ok
+    absent = subprocess.run([sys.executable, "-m", "shared.healthcheck", "balance-control"], cwd=ROOT, capture_output=True,
+                            text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": router})
+    assert absent.returncode == 1 and "balance-control: no health reply" in absent.stderr, absent
+    nowhere = f"tcp/127.0.0.1:{free_port()}"
+    down = subprocess.run([sys.executable, "-m", "shared.healthcheck", "capture-replay"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": nowhere})
+    assert down.returncode == 1 and f"no zenoh router at {nowhere}" in down.stderr and "Traceback" not in down.stderr, down

@@ -172,6 +172,9 @@ def test_reset_pauses_commands_and_restarts_from_the_robots_next_state(session, 
     svc, state = _start(session, start_service, "--reset-settle-s", "0.3")
     time.sleep(0.4)
     assert abs(_joint(_commands(cmds)[-1], "LShoulderPitch") - STAND["LShoulderPitch"]) < 0.1
+    wrong = query_json(session, "mimic/service/balance-control/reset", {"keyframe": "flying"})  # the simulation's reset takes a pose
+    assert not wrong["ok"] and "takes no fields" in wrong["error"] and "keyframe" in wrong["error"], wrong
+    assert svc.health(session)["detail"]["resets"] == 0
     reply = query_json(session, "mimic/service/balance-control/reset", {})
     assert reply["ok"], reply
     mark = len(cmds.samples)

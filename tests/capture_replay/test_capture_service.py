@@ -93,8 +93,10 @@ def test_bad_requests_get_a_reason_are_counted_and_the_service_keeps_running(tmp
     junk = query_json(session, "mimic/service/capture-replay/replay", {"speed": "fast"})
     assert not junk["ok"] and "invalid replay options" in junk["error"]
     assert "\n" not in junk["error"] and "pydantic.dev" not in junk["error"], junk["error"]  # one line, not pydantic's dump
+    misspelt = query_json(session, "mimic/service/capture-replay/replay", {"path": "walk", "timing": {"sped": 2}})
+    assert not misspelt["ok"] and "timing.sped: Extra inputs are not permitted" in misspelt["error"], misspelt  # not ignored
     health = svc.health(session)
-    assert health["rejected"]["mimic/service/capture-replay/replay"] == 3
+    assert health["rejected"]["mimic/service/capture-replay/replay"] == 4
     assert svc.proc.poll() is None
 
 
@@ -222,6 +224,8 @@ def test_a_replay_whose_owner_has_no_token_is_refused_and_a_stop_for_another_rep
     refused = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "owner": "gone-client"})
     assert not refused["ok"] and "no liveliness token" in refused["error"]  # and the replay playing plays on:
     assert query_json(session, "mimic/service/capture-replay/stop", {"replay_id": "someone-else"}) == {"ok": True, "result": {"stopped": False}}
+    misspelt = query_json(session, "mimic/service/capture-replay/stop", {"replayid": reply["result"]["replay_id"]})
+    assert not misspelt["ok"] and "unknown ['replayid']" in misspelt["error"], misspelt  # not a stop of whatever plays
     time.sleep(0.5)
     assert "stopped" not in [s.state for s in _status(status.samples)]
     assert query_json(session, "mimic/service/capture-replay/stop", {"replay_id": reply["result"]["replay_id"]})["result"]["stopped"]
@@ -306,6 +310,8 @@ def test_a_no_wait_replay_plays_on_says_how_to_stop_it_and_hears_who_took_over(r
     assert done.returncode == 0, done.stderr
     [replay_id] = re.findall(r"\(replay (\w+)\)", done.stdout)
     assert "mimic/service/capture-replay/stop" in done.stdout and f'"replay_id": "{replay_id}"' in done.stdout, done.stdout
+    from pathlib import Path  # the venv's zenoh by its path: bare `zenoh` is on PATH only in an activated venv
+    assert f"stop it with: {Path(sys.executable).parent / 'zenoh'} --mode client --connect {router} get" in done.stdout, done.stdout
     time.sleep(1.8)
     assert len(frames.samples) > 39  # past one pass of the 39-frame clip: the client left, the replay plays on
     other = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"speed": 5}})
@@ -345,3 +351,22 @@ def test_a_recording_that_looks_like_no_person_is_replayed_with_a_warning(tmp_pa
         time.sleep(0.3)
     walk = query_json(session, "mimic/service/capture-replay/replay", {"path": "deepmimic:walk", "timing": {"speed": 10}})
     assert walk["ok"] and walk["result"]["warnings"] == []
+
+
+def test_with_a_recordings_folder_a_relative_path_is_read_there_and_a_foreign_absolute_one_refused_with_the_folder(
+        tmp_path, session, start_service):
+    """compose's capture-replay (MIMIC_RECORDINGS_DIR=/recordings): `mimic replay walk.skeleton` is the
+    mounted folder's file; a client's own absolute path is refused naming the folder; clip names stay names."""
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    _ntu(folder, n=12)
+    start_service(*SERVICE, "--recordings-dir", str(folder))
+    inside = query_json(session, "mimic/service/capture-replay/replay", {"path": "S001C001P001R001A001.skeleton"})
+    assert inside["ok"] and inside["result"]["frames"] == 12, inside
+    foreign = query_json(session, "mimic/service/capture-replay/replay", {"path": "/home/someone/mimic/recordings/x.skeleton"})
+    assert not foreign["ok"] and f"reads recordings from {folder}" in foreign["error"], foreign
+    assert "mimic replay x.skeleton" in foreign["error"], foreign
+    clip = query_json(session, "mimic/service/capture-replay/replay", {"path": "walk", "timing": {"speed": 10}})
+    assert clip["ok"] and clip["result"]["frames"] > 30, clip
+    folder_itself = query_json(session, "mimic/service/capture-replay/replay", {"path": "."})
+    assert not folder_itself["ok"] and "is a folder, not a recording" in folder_itself["error"], folder_itself

@@ -63,6 +63,8 @@ def read_recording(path: str | Path, *, body: int | None = None) -> SkeletonSequ
         return read_deepmimic(deepmimic_clip(name), cycles=_cycles_option(text, options))
     path = Path(path)
     suffix = path.suffix.lower()
+    if path.is_dir():
+        raise RecordingError(path, "file", "is a folder, not a recording: name one of the files in it")
     if suffix not in READERS and suffix not in MULTI_BODY_READERS:
         known = sorted(READERS) + sorted(MULTI_BODY_READERS)
         raise RecordingError(path, "file", f"unknown recording format {suffix or '(no extension)'!r}; supported: {known} or deepmimic:<clip> with clips {available_clips()}")
