@@ -27,7 +27,7 @@ x-control: &control
   networks: [control]
   restart: unless-stopped
   cap_add: [SYS_NICE]
-  depends_on: {router-control: {condition: service_started}}
+  depends_on: {router-control: {condition: service_healthy}}  # a service started first exits: no router
   environment: &control-env
     MIMIC_ROUTER: tcp/router-control:7447
     MIMIC_ROOT: ${MIMIC_ROOT:-mimic}
@@ -39,7 +39,7 @@ x-training: &training
   networks: [training]
   restart: unless-stopped
   cap_add: [SYS_NICE]
-  depends_on: {router-training: {condition: service_started}}
+  depends_on: {router-training: {condition: service_healthy}}
   environment: &training-env
     MIMIC_ROUTER: tcp/router-training:7447
     MIMIC_ROOT: ${MIMIC_ROOT:-mimic}
@@ -49,6 +49,13 @@ x-health: &health
   timeout: 5s
   retries: 3
   start_period: 20s
+
+x-router-health: &router-health
+  test: ["CMD", "python", "-m", "shared.healthcheck", "--router"]
+  interval: 5s
+  timeout: 5s
+  retries: 3
+  start_period: 10s
 
 services:
   router-control:
@@ -60,6 +67,7 @@ services:
     ports: ["7447:7447"]
     restart: unless-stopped
     cap_add: [SYS_NICE]
+    healthcheck: *router-health
 
   router-training:
     image: mimic-training:0.1.0
@@ -70,6 +78,7 @@ services:
     ports: ["${MIMIC_TRAINING_PORT:-7448}:7447"]
     restart: unless-stopped
     cap_add: [SYS_NICE]
+    healthcheck: *router-health
 
   capture-replay:
     <<: *control
@@ -96,11 +105,13 @@ services:
   simulation-nao:
     <<: *control
     command: ["python", "-m", "services.simulation", "--robot", "nao"]
+    volumes: ["${MIMIC_RUNS:-./runs}:/runs"]  # render to /runs/<name>.mp4; the folder must be writable by uid 65534 (nobody)
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "simulation-nao"]}
 
   simulation-jaco2:
     <<: *control
     command: ["python", "-m", "services.simulation", "--robot", "jaco2"]
+    volumes: ["${MIMIC_RUNS:-./runs}:/runs"]
     healthcheck: {<<: *health, test: ["CMD", "python", "-m", "shared.healthcheck", "simulation-jaco2"]}
 
   balance-control:
@@ -119,6 +130,8 @@ services:
   policy-inference:
     <<: *training
     command: ["python", "-m", "services.policy_inference"]
+    # the policies from the host (a newly trained one without a rebuild: MIMIC_POLICY=/opt/mimic/models/policies/<name>)
+    volumes: ["${MIMIC_POLICIES:-./models/policies}:/opt/mimic/models/policies:ro"]
     environment:
       <<: *training-env
       MIMIC_POLICY: ${MIMIC_POLICY:-/opt/mimic/models/policies/jaco2_reach}

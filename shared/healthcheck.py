@@ -1,6 +1,8 @@
 """Container healthcheck: ``python -m shared.healthcheck <service>`` exits 0 when the service reports ok.
 
 Asks ``<root>/service/<service>/health`` through this host's router (MIMIC_ROUTER, MIMIC_ROOT).
+``python -m shared.healthcheck --router`` exits 0 when a client session opens on MIMIC_ROUTER (the
+router containers' check: in its own container the default tcp/127.0.0.1:7447 is the router itself).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from shared.settings import ServiceSettings
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m shared.healthcheck <service>", file=sys.stderr)
+        print("usage: python -m shared.healthcheck <service> | --router", file=sys.stderr)
         return 2
     settings = ServiceSettings(instance="healthcheck")
     try:
@@ -25,6 +27,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args[0]}: {exc}", file=sys.stderr)
         return 1
     with session:
+        if args[0] == "--router":
+            print(f"router at {settings.router} answers")
+            return 0
         for reply in session.get(Keys(settings.root).service_health(args[0]), timeout=3):
             if reply.ok:
                 health = json.loads(reply.ok.payload.to_bytes())

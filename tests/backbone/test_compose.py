@@ -54,7 +54,7 @@ def test_each_service_runs_on_its_hosts_network_image_and_router(launch):
     assert svc["networks"] == [launch.host]
     assert svc["build"]["dockerfile"] == f"docker/{launch.host}.Dockerfile"
     assert svc["environment"]["MIMIC_ROUTER"] == f"tcp/{ROUTER_OF[launch.host]}:7447"
-    assert svc["depends_on"] == {ROUTER_OF[launch.host]: {"condition": "service_started"}}
+    assert svc["depends_on"] == {ROUTER_OF[launch.host]: {"condition": "service_healthy"}}  # started first, it exits
     assert svc["healthcheck"]["test"] == ["CMD", "python", "-m", "shared.healthcheck", launch.name]
 
 
@@ -65,6 +65,20 @@ def test_every_environment_setting_is_one_the_service_reads(launch):
     for var in SERVICES[launch.name]["environment"]:
         assert var.startswith("MIMIC_"), var
         assert var[len("MIMIC_"):].lower() in fields, f"{launch.name} reads no setting {var}; its settings: {sorted(fields)}"
+
+
+def test_routers_report_healthy_once_they_answer_and_outputs_and_policies_are_mounted():
+    """Services wait for a healthy router (started first, a service exits: no router); renders go to a
+    host folder; policy-inference reads the host's policies, so a new one needs no rebuild."""
+    for name in ("router-control", "router-training"):
+        assert COMPOSE["services"][name]["healthcheck"]["test"] == ["CMD", "python", "-m", "shared.healthcheck", "--router"]
+    for name in ("simulation-nao", "simulation-jaco2"):
+        assert "${MIMIC_RUNS:-./runs}:/runs" in SERVICES[name]["volumes"]
+    policies = "${MIMIC_POLICIES:-./models/policies}:/opt/mimic/models/policies:ro"
+    assert policies in SERVICES["policy-inference"]["volumes"]
+    default = SERVICES["policy-inference"]["environment"]["MIMIC_POLICY"]
+    assert default.startswith("${MIMIC_POLICY:-/opt/mimic/models/policies/")
+    assert (ROOT / "models" / "policies" / default.rsplit("/", 1)[1].rstrip("}") / "policy.json").is_file()
 
 
 def test_routers_are_connected_across_the_backbone():

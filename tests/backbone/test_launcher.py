@@ -384,3 +384,9 @@ def test_the_container_healthcheck_passes_on_a_running_service_and_fails_in_one_
     down = subprocess.run([sys.executable, "-m", "shared.healthcheck", "capture-replay"], cwd=ROOT, capture_output=True,
                           text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": nowhere})
     assert down.returncode == 1 and f"no zenoh router at {nowhere}" in down.stderr and "Traceback" not in down.stderr, down
+    routed = subprocess.run([sys.executable, "-m", "shared.healthcheck", "--router"], cwd=ROOT, capture_output=True,
+                            text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": router})  # the routers' own check
+    assert routed.returncode == 0 and f"router at {router} answers" in routed.stdout, routed
+    unrouted = subprocess.run([sys.executable, "-m", "shared.healthcheck", "--router"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": nowhere})
+    assert unrouted.returncode == 1, unrouted
