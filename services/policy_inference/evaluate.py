@@ -111,6 +111,8 @@ def summarize(results: list[RolloutResult]) -> dict:
         "mean_steps": float(np.mean([r.steps for r in results])) if n else None,
         "refined_rate": rate(sum(r.refined_steps > 0 for r in results), n),
         "mean_policy_steps": float(np.mean([r.policy_steps for r in results])) if n else None,
+        # plans that keep some of the policy's own waypoints (0: the rule planner's path from the start pose)
+        "policy_part_rate": rate(sum(r.policy_steps > 0 for r in results), n),
     }
 
 
@@ -216,11 +218,12 @@ def markdown(reports: list[dict]) -> str:
     # the rule columns count successes; the error and refined columns every reach of the set (over the
     # successes alone the error would say little: a success ends within 1 cm by definition)
     out += ["", "### Human rules among successes: held at every step after the start / kept once held / at the end", "",
-            "Error and refined columns: over all reaches of the set, successes or not.", "",
+            "Error, refined and policy-part columns: over all reaches of the set, successes or not (policy part: "
+            "plans that keep some of the policy's own waypoints; the others are the rule planner's from the start pose).", "",
             "| planner | set | " + " | ".join(HUMAN_RULES)
             + " | all at end | all kept once held + at end | all at every step | median error (all reaches) "
-              "| p95 error (all reaches) | refined (all reaches) |",
-            "|---|---|" + "---|" * (len(HUMAN_RULES) + 6)]
+              "| p95 error (all reaches) | refined (all reaches) | policy part (all reaches) |",
+            "|---|---|" + "---|" * (len(HUMAN_RULES) + 7)]
     for rep in reports:
         sets = [("octants", rep["octants_all"]), ("held-out", rep["heldout"])]
         sets += [(label, rep[key]) for label, key in (("octants, rule-feasible", "octants_all_rule_feasible"),
@@ -231,7 +234,8 @@ def markdown(reports: list[dict]) -> str:
             err = s["final_error_m"]
             out.append(f"| {rep['policy']} | {label} | " + " | ".join(cells)
                        + f" | {_pct(s['at_end_rate']['all_hold'])} | {_pct(s['all_kept_rate'])} | {_pct(s['humanlike_rate'])}"
-                       + f" | {_cm(err['median'])} | {_cm(err['p95'])} | {_pct(s.get('refined_rate'))} |")
+                       + f" | {_cm(err['median'])} | {_cm(err['p95'])} | {_pct(s.get('refined_rate'))}"
+                       + f" | {_pct(s.get('policy_part_rate'))} |")
     out += ["", "### Joint ranges [rad] over the waypoints (seed 0 Table 3)", "",
             "| planner | target | success | error | steps: policy + refined | joint 1 | joint 2 | joint 3 | joint 4 | joint 5 | joint 6 |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]

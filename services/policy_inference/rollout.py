@@ -213,8 +213,9 @@ def refine(env: ReachEnv, refiner: RulePlanner, goal: np.ndarray, options: dict,
            rows: list[tuple]) -> tuple[int, list, list] | None:
     """Finish a policy's path with the rule planner: (hand-over waypoint k, its end effectors, its rows) or None.
 
-    Hand-overs from the policy's last waypoint, then 2 and 4 waypoints earlier, then the start pose
-    (the rule planner's own path), until one works: ``RulePlanner.solve_from`` finds a human-like
+    Hand-overs from the policy's last waypoint, then 2 and 4 waypoints earlier, then its first
+    waypoint within reach (the ``reached`` rule), then the start pose (the rule planner's own path),
+    until one works: ``RulePlanner.solve_from`` finds a human-like
     pose q* within the travel the episode's remaining steps allow from waypoint k (position within
     2 mm, α′ ranges, elbow–wrist order, β1′, Ω2 < Ω3 over the whole path); the arm goes there along
     a straight joint-space line, the joint with the most travel at the refiner's speed (the full
@@ -223,15 +224,22 @@ def refine(env: ReachEnv, refiner: RulePlanner, goal: np.ndarray, options: dict,
     held and no collision. Earlier hand-overs give the planner more steps: the policy's own path
     can end in a pose (e.g. the wrist turned the other way) farther from every human-like pose
     than the steps left allow (committed policy, 200 held-out targets, per-joint path: 164 refined
-    from the last waypoint, 12 from 2 back, 7 from 4 back, 3 with no human-like pose at all). None
-    when no hand-over works (the policy's waypoints then stand).
+    from the last waypoint, 12 from 2 back, 7 from 4 back, 3 with no human-like pose at all). A
+    policy stopped on ``all_hold`` that never holds every rule runs its 20 steps out, leaving no step
+    to finish in from the last waypoints: without the hand-over at its reach, such plans were the
+    rule planner's own (policy_steps 0) in 31 of 40 targets sampled from the default region (seed 0);
+    with it, 7 of 40. None when no hand-over works (the policy's waypoints then stand).
     """
-    all_hold = END_RULES.index("all_hold")
+    all_hold, reached = END_RULES.index("all_hold"), END_RULES.index("reached")
     q = np.array([row[0] for row in rows])
     # Ω2, Ω3 (eq. 9) accumulated up to each waypoint: the env's sums of |Δq2|, |Δq3| per step
     spent = np.vstack([np.zeros((1, 2)), np.cumsum(np.abs(np.diff(q[:, 1:3], axis=0)), axis=0)])
     last = len(rows) - 1
-    for k in dict.fromkeys(max(last - back, 0) for back in (*HANDOVER_BACK_STEPS, last)):  # last, last − 2, last − 4, 0
+    handovers = [max(last - back, 0) for back in HANDOVER_BACK_STEPS]  # last, last − 2, last − 4
+    first_reached = next((i for i, row in enumerate(rows) if row[6][reached]), None)
+    if first_reached is not None:  # a policy that ran its steps out: its reach, with steps left to finish
+        handovers.append(first_reached)
+    for k in dict.fromkeys([*handovers, 0]):
         steps_left = env.settings.max_steps - k
         if steps_left <= 0:
             continue

@@ -5,7 +5,7 @@ import pytest
 
 from services.policy_inference.demos import DemoSettings, RulePlanner
 from services.policy_inference.env import ReachEnv, WorkingRegion
-from services.policy_inference.rollout import ReachPlanner, RolloutSettings, dls_policy
+from services.policy_inference.rollout import END_RULES, ReachPlanner, RolloutSettings, dls_policy
 from shared.errors import MimicError
 
 BOUND = ReachEnv().settings.max_delta_rad
@@ -94,3 +94,29 @@ def test_solve_from_respects_the_rotation_already_spent_on_the_shoulder():
 def test_refine_needs_a_stop_rule():
     with pytest.raises(MimicError, match="refine"):
         RolloutSettings(stop_on="never", refine=True)
+
+
+def test_a_policy_that_never_holds_every_rule_is_handed_over_at_its_reach_not_replaced():
+    """Stopped on all_hold, a policy breaking a rule runs its 20 steps out, leaving no step to finish in from its
+    last waypoints; the hand-over at its first waypoint within reach keeps its path up to there."""
+    env = ReachEnv()
+    plain = ReachPlanner(dls_policy(env), RolloutSettings(stop_on="all_hold"))
+    refined = ReachPlanner(dls_policy(env), RolloutSettings(stop_on="all_hold", refine=True))
+    kept = unrefined = 0
+    for goal in _targets(12):
+        p, r = plain.plan(goal), refined.plan(goal)
+        if p.held_at_end["all_hold"]:
+            continue
+        assert p.steps == env.settings.max_steps  # ran out: no stop rule met
+        reached = p.rules[:, END_RULES.index("reached")]
+        assert reached.any()  # DLS reaches; it breaks β1′ and the α′ ranges
+        first_reached = int(np.argmax(reached))
+        if r.policy_steps == p.steps:  # no hand-over works (no human-like pose in reach): the policy's path stands
+            unrefined += 1
+            continue
+        assert r.success and r.held_at_end["all_hold"], (r.final_error_m, r.held_at_end)
+        last = p.steps
+        assert r.policy_steps in (0, last - 2, last - 4, first_reached), (r.policy_steps, first_reached)
+        np.testing.assert_allclose(r.waypoints[: r.policy_steps + 1], p.waypoints[: r.policy_steps + 1], atol=1e-6)
+        kept += r.policy_steps == first_reached not in (last - 2, last - 4)
+    assert kept >= 4 and unrefined <= 2, (kept, unrefined)  # 5 and 1 measured; 0 handed over at the reach before
