@@ -3,7 +3,7 @@
 Registered as entry points ``zenoh_cli.codecs.decoders``/``encoders`` named ``msgpack`` (``decoder``,
 ``cli_encoder``: ``encoder`` that ends the command with one line on a bad value):
 ``zenoh subscribe -k 'mimic/**' --decoder msgpack`` prints each message as one JSON line, and
-``zenoh put -k mimic/jaco2/goal --encoder msgpack -v '{"goal_id": "g1", "position_base": [0.4, 0.1, 0.3]}'``
+``zenoh put -k mimic/jaco2/goal --encoder msgpack -v '{"goal_id": "g1", "position_base": [0.45, 0.2, 0.35]}'``
 publishes a valid message. The model is chosen by the key (any root); a JSON value without a
 header gets a fresh one (source ``zenoh-cli``). JSON payloads (health, schema) pass through.
 """
