@@ -115,7 +115,7 @@ class Supervisor:
             if code == EXIT_CONFIG:
                 child.given_up = True
                 log.error("%s has invalid settings (its message is above); not restarted: fix them and start it "
-                          "with `mimic up --no-router --only %s`", child.name, child.name)
+                          "with `mimic up --no-router --only %s --router %s`", child.name, child.name, self.endpoint)
                 continue
             delay = BACKOFF_S[min(child.failures, len(BACKOFF_S) - 1)]
             child.failures += 1

@@ -237,7 +237,7 @@ def refine(env: ReachEnv, refiner: RulePlanner, goal: np.ndarray, options: dict,
     last = len(rows) - 1
     handovers = [max(last - back, 0) for back in HANDOVER_BACK_STEPS]  # last, last − 2, last − 4
     first_reached = next((i for i, row in enumerate(rows) if row[6][reached]), None)
-    if first_reached is not None:  # a policy that ran its steps out: its reach, with steps left to finish
+    if first_reached is not None:  # its reach: steps left to finish in, when the last waypoints leave none
         handovers.append(first_reached)
     for k in dict.fromkeys([*handovers, 0]):
         steps_left = env.settings.max_steps - k
