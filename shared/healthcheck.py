@@ -17,8 +17,12 @@ from shared.settings import ServiceSettings
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 1:
-        print("usage: python -m shared.healthcheck <service> | --router", file=sys.stderr)
+    usage = "usage: python -m shared.healthcheck <service> | --router"
+    if len(args) == 1 and args[0] in ("-h", "--help"):
+        print(f"{usage}\n{__doc__}")
+        return 0
+    if len(args) != 1 or (args[0].startswith("-") and args[0] != "--router"):
+        print(usage, file=sys.stderr)
         return 2
     settings = ServiceSettings(instance="healthcheck")
     try:

@@ -83,9 +83,13 @@ class CaptureReplay:
         p = Path(path)
         if p.is_absolute():
             if not p.exists():
+                # the hint names the file by the service's own path: the CLI sends a path it cannot find
+                # on its machine as it is (a name relative to the folder would be resolved there again
+                # wherever such a file exists, e.g. in the mounted folder itself)
                 raise RecordingError(path, "file", f"no such file where capture-replay ({self.node.settings.instance}) runs; it "
                                      f"reads recordings from {folder} (compose mounts MIMIC_RECORDINGS there, default "
-                                     f"./recordings): name the file relative to that folder, e.g. `mimic replay {p.name}`")
+                                     f"./recordings): name the file by its path there, e.g. `mimic replay "
+                                     f"{Path(folder) / p.name}`")
             return path
         inside = Path(folder) / p
         if not inside.exists() and path.split(":", 1)[0] in available_clips():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 
@@ -45,6 +46,31 @@ def _quit(signum: int, _frame) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; its output read by a pipe that closes early (``mimic reach ... | head -3``)
+    ends it quietly with 141 (128 + SIGPIPE, as a Unix tool), not a BrokenPipeError traceback: the
+    command's own clean-up runs as the error unwinds (a replay is stopped; a reach's liveliness token
+    goes with the process, and trajectory-planning cancels the goal)."""
+    try:
+        code = _main(argv)
+        sys.stdout.flush()  # inside the try: a closed pipe fails here, not at interpreter exit
+        return code
+    except SystemExit:
+        _flush_quietly()
+        raise
+    except BrokenPipeError:
+        _flush_quietly()
+        return 141
+
+
+def _flush_quietly() -> None:
+    """Flush stdout; if its reader is gone, point it at /dev/null so the interpreter's last flush is silent."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     previous = {sig: signal.signal(sig, _quit) for sig in signals}  # while the command's modules load: nothing to clean up

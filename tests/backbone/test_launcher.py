@@ -390,3 +390,13 @@ def test_the_container_healthcheck_passes_on_a_running_service_and_fails_in_one_
     unrouted = subprocess.run([sys.executable, "-m", "shared.healthcheck", "--router"], cwd=ROOT, capture_output=True,
                               text=True, timeout=60, env={**os.environ, "MIMIC_ROUTER": nowhere})
     assert unrouted.returncode == 1, unrouted
+
+
+def test_output_into_a_pipe_closed_early_ends_quietly(router):
+    """`mimic ... | head -1`: the reader gone, the command ends with 141 (128 + SIGPIPE), no BrokenPipeError traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "shared.cli", "status", "--router", router], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # the reader is gone before the command prints its table
+    err = proc.stderr.read()
+    assert proc.wait(60) == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err

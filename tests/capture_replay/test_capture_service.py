@@ -365,7 +365,7 @@ def test_with_a_recordings_folder_a_relative_path_is_read_there_and_a_foreign_ab
     assert inside["ok"] and inside["result"]["frames"] == 12, inside
     foreign = query_json(session, "mimic/service/capture-replay/replay", {"path": "/home/someone/mimic/recordings/x.skeleton"})
     assert not foreign["ok"] and f"reads recordings from {folder}" in foreign["error"], foreign
-    assert "mimic replay x.skeleton" in foreign["error"], foreign
+    assert f"mimic replay {folder / 'x.skeleton'}" in foreign["error"], foreign  # a path the CLI sends as it is
     clip = query_json(session, "mimic/service/capture-replay/replay", {"path": "walk", "timing": {"speed": 10}})
     assert clip["ok"] and clip["result"]["frames"] > 30, clip
     folder_itself = query_json(session, "mimic/service/capture-replay/replay", {"path": "."})
