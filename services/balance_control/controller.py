@@ -75,10 +75,11 @@ class BalanceSettings:
     QP's joint bounds (qp.upper_velocity_scale of the vendor speeds: 2.9-3.3 rad/s at the shoulders
     and elbows). The ZMP gait models a point mass, and arms swung at full speed while walking once
     toppled the NAO in the dance_a clip, so the cap was 2.0. Since the ankle-reach bound
-    (ankle_torque_share) and the landing settle, None has fallen in none of 39 clip runs
+    (ankle_torque_share) and the landing settle, the NAO without a cap fell in none of 39 clip runs
     (scripts/bench_imitation_inprocess.py --no-bypass: the four clips at noise seeds 0-2 with the
-    torso tilt on and off, walk at speeds 0.25, 0.3 and 0.4, kick, punch and dance_a at 0.5 and
-    0.25), with the same least physical CoM margins at speed 1 (dance_a at 0.5: -28 -> -7 mm).
+    torso tilt on and off, walk at speeds 0.25, 0.3 and 0.4 (with a cap of 4, which binds the wrist
+    yaws only: the same figures as with 2, and as with none at 0.3), kick, punch and dance_a at 0.5
+    and 0.25), with the same least physical CoM margins at speed 1 (dance_a at 0.5: -28 -> -7 mm).
     Against 2.0 at speed 1, all frames: WBF kick +.007-.010, punch +.008-.015, dance_a
     +.003-.010, LLF +.005-.010; double support: punch +.013-.039, kick +.007-.009, dance_a
     -.007-.016 (its arms chase targets that cross the shoulders' unreachable back); single support
