@@ -1,5 +1,7 @@
 """The project's exception hierarchy: one root, a few specific kinds."""
 
+from collections.abc import Callable
+
 
 class MimicError(Exception):
     """Root of every error mimic raises on purpose."""
@@ -35,11 +37,12 @@ class RequestError(MimicError):
     """A request to a service (a query body) is invalid."""
 
 
-def reason(exc: Exception, limit: int = 3, whole: str = "(value)") -> str:
+def reason(exc: Exception, limit: int = 3, whole: str = "(value)", name: Callable[[str], str] | None = None) -> str:
     """One line saying what ``exc`` found wrong: for a pydantic ValidationError ``field: message (got
     value); ...`` for its first ``limit`` faults (its own str() is a multi-line dump with links;
-    ``whole`` names a fault of the value as a whole), for anything else ``str(exc)``. The codec's
-    DecodeError and the services' request refusals all say it this way."""
+    ``whole`` names a fault of the value as a whole; ``name`` renames each top-level field, e.g. as
+    its flag and env variable), for anything else ``str(exc)``. The codec's DecodeError, the
+    services' request refusals and their settings errors all say it this way."""
     errors = getattr(exc, "errors", None)
     if not callable(errors) or not hasattr(exc, "error_count"):
         return str(exc)
@@ -51,7 +54,10 @@ def reason(exc: Exception, limit: int = 3, whole: str = "(value)") -> str:
     found = [e for e in found if not (e["type"] in ("too_short", "too_long") and any(
         len(other) > len(e["loc"]) and other[:len(e["loc"])] == tuple(e["loc"]) for other in item_locs))]
     for err in found[:limit]:
-        where = ".".join(str(p) for p in err["loc"]) or whole
+        loc = [str(p) for p in err["loc"]]
+        if loc and name is not None:
+            loc[0] = name(loc[0])
+        where = ".".join(loc) or whole
         got = err.get("input")
         shown = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {_shown(got)})"
         parts.append(f"{where}: {err['msg']}{shown}")

@@ -10,6 +10,8 @@ from typing import Any, Literal, TypeVar
 from pydantic import Field, ValidationError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from shared.errors import reason
+
 S = TypeVar("S", bound="ServiceSettings")
 
 #: exit status of a service whose settings are invalid (sysexits' EX_CONFIG): ``mimic up`` does not
@@ -29,21 +31,6 @@ def realtime_priority(default: int) -> Any:
         default, ge=0, le=99, description="SCHED_FIFO priority of the service's threads (0: the normal scheduler); "
         "needs CAP_SYS_NICE or an rtprio limit, else one warning and the normal scheduler (shared.realtime)"
     )
-
-
-def settings_reason(exc: ValidationError) -> str:
-    """shared.errors.reason with each setting named as its flag and its env variable."""
-    parts = []
-    for err in exc.errors(include_url=False):
-        loc = [str(p) for p in err["loc"]]
-        if loc:
-            head = loc[0]
-            loc[0] = f"--{head.replace('_', '-')} / MIMIC_{head.upper()}"
-        where = ".".join(loc) or "(settings)"
-        shown = repr(err.get("input"))
-        got = "" if err["type"] == "missing" else f" (got {shown if len(shown) <= 60 else shown[:57] + '...'})"
-        parts.append(f"{where}: {err['msg']}{got}")
-    return "; ".join(parts)
 
 
 class ServiceSettings(BaseSettings):
@@ -70,5 +57,6 @@ class ServiceSettings(BaseSettings):
         try:
             return cls(_cli_parse_args=argv if argv is not None else True, _cli_prog_name=prog)
         except ValidationError as exc:
-            print(f"{prog}: invalid settings: {settings_reason(exc)}", file=sys.stderr)
+            flag = lambda field: f"--{field.replace('_', '-')} / MIMIC_{field.upper()}"  # noqa: E731
+            print(f"{prog}: invalid settings: {reason(exc, limit=10, whole='(settings)', name=flag)}", file=sys.stderr)
             raise SystemExit(EXIT_CONFIG) from None
